@@ -1,0 +1,1 @@
+"""jaxhybrid: hybrid probabilistic trajectory optimisation with null-space exploration, in JAX."""

@@ -1,0 +1,32 @@
+"""Exception hierarchy of jaxhybrid.
+
+Every check on user input happens eagerly, on the host, before anything is traced, and raises
+one of these with the offending field named in the message.
+"""
+
+
+class JaxHybridError(Exception):
+    """Base class of all errors raised by jaxhybrid."""
+
+
+class InvalidInputError(JaxHybridError, ValueError):
+    """An argument has a bad value, shape or content; the message names the field."""
+
+    def __init__(self, field: str, problem: str):
+        self.field = field
+        super().__init__(f"{field}: {problem}")
+
+
+class ModelError(JaxHybridError, ValueError):
+    """A robot model cannot be loaded or used (missing file, bad XML, unsupported joint...)."""
+
+
+class UnknownNameError(ModelError, KeyError):
+    """A name (joint, body, site) does not exist in the model; the message lists the valid ones."""
+
+    def __init__(self, kind: str, name: str, valid):
+        self.kind, self.name, self.valid = kind, name, tuple(valid)
+        super().__init__(f"unknown {kind} {name!r}; the model has: {', '.join(self.valid)}")
+
+    def __str__(self):  # KeyError would otherwise quote the whole message
+        return self.args[0]

@@ -1,0 +1,355 @@
+"""Gaussian mixture models fitted by expectation-maximisation (the GMM of paper eq. 2).
+
+A mixture :math:`p(x) = \\sum_k w_k \\mathcal{N}(x \\mid \\mu_k, \\Sigma_k)` with full covariances is
+fitted to the rows of ``x`` by EM. The E- and M-steps follow scikit-learn's ``GaussianMixture``
+(``covariance_type="full"``) exactly, so the two agree to round-off from the same initial
+parameters: ``reg`` is added to every covariance diagonal at every M-step, component masses get
+``10 * eps`` added (which also keeps a collapsing component finite), and the reported
+log-likelihood of an EM step is the one of the parameters *before* that step.
+
+Everything here except :func:`fit_gmm_checked` is pure and un-jitted; the caller jits
+(``jax.jit(fit_gmm, static_argnames="config")``) and may ``vmap`` over data sets or inits.
+The data axis ``N`` belongs to the algorithm and is never vmapped.
+
+Examples:
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhybrid.gmm import fit_gmm_checked
+    >>> x = jax.random.normal(jax.random.key(0), (200, 2))
+    >>> gmm, info = fit_gmm_checked(x, 2)
+    >>> gmm.means.shape, bool(info.converged)
+    ((2, 2), True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jax.scipy.linalg import solve_triangular
+from jax.scipy.special import logsumexp
+
+from jaxhybrid._validate import as_finite_array, positive
+from jaxhybrid.errors import InvalidInputError
+
+Array = jax.Array
+
+
+class GMM(NamedTuple):
+    """Parameters of a Gaussian mixture.
+
+    Attributes:
+        weights: (K,) mixing weights, summing to one.
+        means: (K, D) component means.
+        covariances: (K, D, D) full, symmetric positive-definite component covariances.
+    """
+
+    weights: Array
+    means: Array
+    covariances: Array
+
+
+class EMInfo(NamedTuple):
+    """Diagnostics of an EM fit.
+
+    Attributes:
+        log_likelihood: () mean per-sample log-likelihood computed in the last EM iteration, i.e.
+            of the parameters before the final M-step (scikit-learn's ``lower_bound_``).
+        num_iter: () int32 number of EM iterations run (scikit-learn's ``n_iter_``).
+        converged: () bool, whether the change of the mean log-likelihood fell below ``tol``.
+    """
+
+    log_likelihood: Array
+    num_iter: Array
+    converged: Array
+
+
+@dataclass(frozen=True)
+class EMConfig:
+    """Static settings of :func:`fit_gmm` (hashable, pass as a static argument).
+
+    Attributes:
+        max_iter: maximum number of EM iterations (>= 1).
+        tol: stop when the mean log-likelihood changes by less than this between two iterations
+            (scikit-learn's convention); ``tol=0`` runs exactly ``max_iter`` iterations.
+    """
+
+    max_iter: int = 200
+    tol: float = 1e-6
+
+    def __post_init__(self):
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
+            raise InvalidInputError("max_iter", f"must be an integer >= 1, got {self.max_iter!r}")
+        if not (isinstance(self.tol, (int, float, np.floating)) and math.isfinite(self.tol) and self.tol >= 0):
+            raise InvalidInputError("tol", f"must be a finite number >= 0, got {self.tol!r}")
+
+
+def _cholesky_factors(covariances: Array) -> tuple[Array, Array]:
+    """Inverse Cholesky factors and log-determinants.
+
+    Returns:
+        ``(inv_chol, half_log_det)``: (K, D, D) lower-triangular :math:`L_k^{-1}` with
+        :math:`\\Sigma_k = L_k L_k^T`, and (K,) :math:`\\tfrac12 \\log|\\Sigma_k|`.
+    """
+    chol = jnp.linalg.cholesky(covariances)
+    eye = jnp.broadcast_to(jnp.eye(covariances.shape[-1], dtype=covariances.dtype), covariances.shape)
+    inv_chol = solve_triangular(chol, eye, lower=True)
+    half_log_det = jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
+    return inv_chol, half_log_det
+
+
+def component_log_densities(gmm: GMM, x: Array) -> Array:
+    """Weighted log-densities of every sample under every component.
+
+    .. math:: \\ell_{nk} = \\log w_k + \\log \\mathcal{N}(x_n \\mid \\mu_k, \\Sigma_k)
+
+    Computed through the Cholesky factor :math:`\\Sigma_k = L_k L_k^T`:
+    :math:`\\log\\mathcal{N} = -\\tfrac12 \\|L_k^{-1}(x-\\mu_k)\\|^2 - \\sum_i \\log L_{k,ii} - \\tfrac D2 \\log 2\\pi`.
+
+    Args:
+        gmm: mixture with K components in D dimensions.
+        x: (N, D) samples.
+
+    Returns:
+        (N, K) log-densities.
+    """
+    inv_chol, half_log_det = _cholesky_factors(gmm.covariances)
+    diff = x[:, None, :] - gmm.means[None, :, :]  # (N, K, D)
+    z = jnp.einsum("nkd,ked->nke", diff, inv_chol)  # L_k^{-1} (x - mu_k)
+    maha = jnp.sum(z * z, axis=-1)
+    dim = x.shape[-1]
+    return jnp.log(gmm.weights)[None, :] - half_log_det[None, :] - 0.5 * (maha + dim * math.log(2 * math.pi))
+
+
+def log_likelihood(gmm: GMM, x: Array) -> Array:
+    """Log-density of each sample under the mixture, by log-sum-exp over components.
+
+    Args:
+        gmm: mixture with K components in D dimensions.
+        x: (N, D) samples.
+
+    Returns:
+        (N,) :math:`\\log p(x_n)`.
+    """
+    return logsumexp(component_log_densities(gmm, x), axis=-1)
+
+
+def moments_from_responsibilities(x: Array, resp: Array, reg) -> GMM:
+    """M-step: mixture parameters from (soft) assignments, as scikit-learn computes them.
+
+    .. math::
+        n_k = \\sum_n r_{nk} + 10\\epsilon,\\quad w_k = n_k / \\sum_j n_j,\\quad
+        \\mu_k = \\frac{1}{n_k}\\sum_n r_{nk} x_n,\\quad
+        \\Sigma_k = \\frac{1}{n_k}\\sum_n r_{nk}(x_n-\\mu_k)(x_n-\\mu_k)^T + \\mathrm{reg}\\, I
+
+    Args:
+        x: (N, D) samples.
+        resp: (N, K) non-negative responsibilities (rows summing to one, or one-hot labels).
+        reg: () non-negative regulariser added to every covariance diagonal.
+
+    Returns:
+        The mixture; finite even for a component with no mass (mean 0, covariance ``reg * I``).
+    """
+    nk = jnp.sum(resp, axis=0) + 10 * jnp.finfo(resp.dtype).eps
+    means = (resp.T @ x) / nk[:, None]
+    diff = x[None, :, :] - means[:, None, :]  # (K, N, D)
+    weighted = diff * resp.T[:, :, None]
+    cov = jnp.einsum("knd,kne->kde", weighted, diff) / nk[:, None, None]
+    cov = cov + reg * jnp.eye(x.shape[-1], dtype=x.dtype)
+    return GMM(weights=nk / jnp.sum(nk), means=means, covariances=cov)
+
+
+def em_step(gmm: GMM, x: Array, reg) -> tuple[GMM, Array]:
+    """One EM iteration (E-step then M-step).
+
+    Args:
+        gmm: current mixture (K components, D dimensions).
+        x: (N, D) samples.
+        reg: () regulariser added to the covariance diagonals in the M-step.
+
+    Returns:
+        ``(new_gmm, mean_log_likelihood)`` where the log-likelihood, (), is the mean over samples
+        under the *old* ``gmm`` (the scikit-learn convention).
+    """
+    log_dens = component_log_densities(gmm, x)
+    log_norm = logsumexp(log_dens, axis=-1, keepdims=True)
+    resp = jnp.exp(log_dens - log_norm)
+    return moments_from_responsibilities(x, resp, reg), jnp.mean(log_norm)
+
+
+class _EMState(NamedTuple):
+    gmm: GMM
+    log_likelihood: Array
+    num_iter: Array
+    converged: Array
+
+
+def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tuple[GMM, EMInfo]:
+    """Fit a mixture by EM from the given initial parameters (a ``lax.while_loop``).
+
+    Stops after ``config.max_iter`` iterations or when the mean log-likelihood changes by less
+    than ``config.tol``. Pure: jit with ``jax.jit(fit_gmm, static_argnames="config")``; ``vmap``
+    over leading axes of ``x`` and/or ``init`` (and ``reg``) fits several problems at once.
+
+    Args:
+        x: (N, D) samples.
+        init: initial mixture (K components), e.g. from :func:`init_kbins`.
+        config: static iteration settings.
+        reg: () covariance regulariser (traced, may be vmapped).
+
+    Returns:
+        ``(gmm, info)``: the fitted mixture and an :class:`EMInfo`.
+    """
+    dtype = init.means.dtype
+    reg = jnp.asarray(reg, dtype)
+
+    def cond(state: _EMState):
+        return (state.num_iter < config.max_iter) & ~state.converged
+
+    def body(state: _EMState):
+        new_gmm, ll = em_step(state.gmm, x, reg)
+        converged = jnp.abs(ll - state.log_likelihood) < config.tol
+        return _EMState(new_gmm, ll, state.num_iter + 1, converged)
+
+    init_state = _EMState(init, jnp.asarray(-jnp.inf, dtype), jnp.asarray(0, jnp.int32), jnp.asarray(False))
+    final = lax.while_loop(cond, body, init_state)
+    return final.gmm, EMInfo(final.log_likelihood, final.num_iter, final.converged)
+
+
+def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
+    """Deterministic k-bins initialisation along the first column (the phase / time).
+
+    The samples are sorted by ``x[:, 0]`` and split into ``num_components`` consecutive bins of
+    equal size (sizes differ by at most one, as ``np.array_split``); each bin's sample moments give
+    one component (weight = bin fraction, covariance + ``reg * I``).
+
+    Args:
+        x: (N, D) samples.
+        num_components: static K <= N.
+        reg: () covariance regulariser.
+
+    Returns:
+        The initial mixture.
+    """
+    n = x.shape[0]
+    order = jnp.argsort(x[:, 0], stable=True)
+    # np.array_split: the first (n % K) bins get one sample more.
+    sizes = np.full(num_components, n // num_components)
+    sizes[: n % num_components] += 1
+    labels_sorted = np.repeat(np.arange(num_components), sizes)
+    labels = jnp.zeros(n, jnp.int32).at[order].set(jnp.asarray(labels_sorted, jnp.int32))
+    resp = jax.nn.one_hot(labels, num_components, dtype=x.dtype)
+    return moments_from_responsibilities(x, resp, jnp.asarray(reg, x.dtype))
+
+
+def _sq_dists(x: Array, centers: Array) -> Array:
+    """(N, K) squared Euclidean distances."""
+    return jnp.sum(jnp.square(x[:, None, :] - centers[None, :, :]), axis=-1)
+
+
+def init_kmeans_pp(key: Array, x: Array, num_components: int, reg=1e-6, num_kmeans_iter: int = 10) -> GMM:
+    """k-means++ seeding, a few Lloyd iterations, then the moments of each cluster.
+
+    Seeding: the first centre is a uniformly drawn sample, each further one a sample drawn with
+    probability proportional to its squared distance to the nearest centre so far. A cluster that
+    becomes empty during the Lloyd iterations keeps its previous centre.
+
+    Args:
+        key: PRNG key.
+        x: (N, D) samples.
+        num_components: static K <= N.
+        reg: () covariance regulariser.
+        num_kmeans_iter: static number of Lloyd iterations.
+
+    Returns:
+        The initial mixture.
+    """
+    n = x.shape[0]
+    keys = jax.random.split(key, num_components)
+    first = x[jax.random.randint(keys[0], (), 0, n)]
+    centers = jnp.zeros((num_components, x.shape[1]), x.dtype).at[0].set(first)
+    min_d2 = jnp.sum(jnp.square(x - first), axis=-1)
+    tiny = jnp.finfo(x.dtype).tiny
+
+    def seed(k, carry):
+        centers, min_d2 = carry
+        logits = jnp.where(jnp.sum(min_d2) > 0, jnp.log(min_d2 + tiny), 0.0)
+        c = x[jax.random.categorical(keys[k], logits)]
+        return centers.at[k].set(c), jnp.minimum(min_d2, jnp.sum(jnp.square(x - c), axis=-1))
+
+    centers, _ = lax.fori_loop(1, num_components, seed, (centers, min_d2))
+
+    def lloyd(_, centers):
+        onehot = jax.nn.one_hot(jnp.argmin(_sq_dists(x, centers), axis=-1), num_components, dtype=x.dtype)
+        counts = jnp.sum(onehot, axis=0)
+        new = (onehot.T @ x) / jnp.maximum(counts, 1.0)[:, None]
+        return jnp.where((counts > 0)[:, None], new, centers)
+
+    centers = lax.fori_loop(0, num_kmeans_iter, lloyd, centers)
+    labels = jnp.argmin(_sq_dists(x, centers), axis=-1)
+    resp = jax.nn.one_hot(labels, num_components, dtype=x.dtype)
+    return moments_from_responsibilities(x, resp, jnp.asarray(reg, x.dtype))
+
+
+_fit_jit = jax.jit(fit_gmm, static_argnames="config")
+_init_jit = {
+    "kbins": jax.jit(init_kbins, static_argnames="num_components"),
+    "kmeans++": jax.jit(init_kmeans_pp, static_argnames=("num_components", "num_kmeans_iter")),
+}
+
+
+def fit_gmm_checked(x, num_components, *, init="kbins", key=None, config: EMConfig = EMConfig(), reg=1e-6) -> tuple[GMM, EMInfo]:
+    """Validate the inputs eagerly, then initialise and fit with the jitted :func:`fit_gmm`.
+
+    Args:
+        x: (N, D) finite samples, N >= ``num_components``.
+        num_components: K >= 1.
+        init: ``"kbins"`` (deterministic, along ``x[:, 0]``), ``"kmeans++"`` (needs ``key``), or a
+            :class:`GMM` with K components in D dimensions.
+        key: PRNG key for ``"kmeans++"``.
+        config: :class:`EMConfig`.
+        reg: covariance regulariser > 0.
+
+    Returns:
+        ``(gmm, info)`` as :func:`fit_gmm`.
+
+    Raises:
+        InvalidInputError: naming the offending field.
+    """
+    xa = as_finite_array("x", x, ndim=2)
+    if isinstance(num_components, bool) or not isinstance(num_components, (int, np.integer)) or num_components < 1:
+        raise InvalidInputError("num_components", f"must be an integer >= 1, got {num_components!r}")
+    num_components = int(num_components)
+    n, d = xa.shape
+    if n < num_components:
+        raise InvalidInputError("x", f"has {n} samples, fewer than num_components={num_components}")
+    if d < 1:
+        raise InvalidInputError("x", "has no columns")
+    reg = float(positive("reg", reg))
+    if not isinstance(config, EMConfig):
+        raise InvalidInputError("config", f"must be an EMConfig, got {type(config).__name__}")
+    xj = jnp.asarray(xa, dtype=jnp.result_type(float))
+    if isinstance(init, GMM):
+        w = as_finite_array("init.weights", init.weights, shape=(num_components,))
+        as_finite_array("init.means", init.means, shape=(num_components, d))
+        cov = as_finite_array("init.covariances", init.covariances, shape=(num_components, d, d))
+        if np.any(w <= 0) or not np.isclose(w.sum(), 1.0, atol=1e-5):
+            raise InvalidInputError("init.weights", "must be positive and sum to one")
+        if not np.allclose(cov, np.swapaxes(cov, -1, -2), atol=1e-6 * max(1.0, np.abs(cov).max())):
+            raise InvalidInputError("init.covariances", "must be symmetric")
+        if np.any(np.linalg.eigvalsh(cov) <= 0):
+            raise InvalidInputError("init.covariances", "must be positive-definite")
+        gmm0 = GMM(*(jnp.asarray(a, xj.dtype) for a in init))
+    elif init == "kbins":
+        gmm0 = _init_jit["kbins"](xj, num_components=num_components, reg=reg)
+    elif init == "kmeans++":
+        if key is None:
+            raise InvalidInputError("key", 'a PRNG key is required for init="kmeans++"')
+        gmm0 = _init_jit["kmeans++"](key, xj, num_components=num_components, reg=reg)
+    else:
+        raise InvalidInputError("init", f'must be "kbins", "kmeans++" or a GMM, got {init!r}')
+    return _fit_jit(xj, gmm0, config=config, reg=reg)

@@ -1,0 +1,301 @@
+"""Robot descriptions built through the MuJoCo compiler (host side, the "eager shell").
+
+A :class:`Robot` names an end-effector point (a site or a body origin) and the hinge/slide joints
+that move it; every other joint is held at a fixed value. It hands out two interchangeable
+kinematics backends, :meth:`Robot.chain` (fast, pure JAX) and :meth:`Robot.mjx` (``mujoco.mjx``),
+and a MuJoCo C reference (:meth:`Robot.reference_fk_and_jacobian`) for tests.
+
+Frames: positions are in the model's world frame. For :func:`coman` that is COMAN's ``Waist``
+(= ``base_link``) frame: x forward, y left, z up, origin at the waist link. The paper's two
+Cartesian goals (Huang et al., ICRA 2018, Sec. V) are :data:`COMAN_GOALS`, in that frame; both are
+reachable within the joint limits from :data:`COMAN_Q_START` (``tests/test_ik.py`` checks it).
+
+Joint limits: limited joints keep their ``range``; unlimited ones get ``-inf``/``+inf``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from jaxhybrid._validate import as_finite_array
+from jaxhybrid.errors import InvalidInputError, ModelError, UnknownNameError
+
+_SUPPORTED = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
+_TYPE_NAMES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
+
+#: COMAN start posture (rad), order of ``coman().joint_names``: waist straight, right arm hanging
+#: slightly forward and out (RShSag -0.3, RShLat -0.2) with the elbow bent 0.8 rad; every joint is
+#: >= 0.2 rad from its limits (except RElbj, 0.8 from 0, 1.56 from -2.36) and the position Jacobian's
+#: smallest singular value is ~0.14 m, far from singular.
+COMAN_Q_START = np.array([0.0, 0.0, 0.0, -0.3, -0.2, 0.0, -0.8, 0.0, 0.0, 0.0])
+
+#: The paper's two Cartesian goals (m) for COMAN's right hand, in the Waist (base_link) frame.
+COMAN_GOALS = np.array([[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """Host-side description of a kinematic chain inside a compiled MuJoCo model.
+
+    Attributes:
+        name: model name.
+        joint_names: (D,) names of the chain joints, root to tip (the order of q).
+        ee_name: end-effector site or body name.
+        lower, upper: (D,) joint limits (``-inf``/``+inf`` for unlimited joints).
+        q_start: (D,) a default start posture.
+        model: the compiled ``mujoco.MjModel``.
+        ee_kind: ``"site"`` or ``"body"`` (a body's end-effector point is its origin).
+        ee_id: MuJoCo id of the site or body.
+        joint_ids, qpos_adr, dof_adr: (D,) MuJoCo ids / qpos and dof addresses of the chain joints.
+        joint_types: (D,) ``"hinge"`` or ``"slide"``.
+        qpos_held: (nq,) full qpos with the held joints at their values (chain entries are ignored).
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    ee_name: str
+    lower: np.ndarray
+    upper: np.ndarray
+    q_start: np.ndarray
+    model: mujoco.MjModel
+    ee_kind: str
+    ee_id: int
+    joint_ids: tuple[int, ...]
+    qpos_adr: tuple[int, ...]
+    dof_adr: tuple[int, ...]
+    joint_types: tuple[str, ...]
+    qpos_held: np.ndarray
+
+    @property
+    def num_dofs(self) -> int:
+        """Number D of chain joints."""
+        return len(self.joint_names)
+
+    def chain(self):
+        """The fast pure-JAX backend, :class:`jaxhybrid.kinematics.ChainKinematics`."""
+        from jaxhybrid.kinematics import chain_from_robot
+
+        return chain_from_robot(self)
+
+    def mjx(self, jacobian: str = "geometric"):
+        """The ``mujoco.mjx`` backend, :class:`jaxhybrid.mjx_kinematics.MjxKinematics`."""
+        from jaxhybrid.mjx_kinematics import mjx_from_robot
+
+        return mjx_from_robot(self, jacobian=jacobian)
+
+    def full_qpos(self, q) -> np.ndarray:
+        """(nq,) MuJoCo qpos with the chain joints at ``q`` (D,) and the others held."""
+        q = self.check_q(q)
+        qpos = self.qpos_held.copy()
+        qpos[list(self.qpos_adr)] = q
+        return qpos
+
+    def check_q(self, q, field: str = "q") -> np.ndarray:
+        """Validate a joint vector eagerly: finite, shape (D,)."""
+        return as_finite_array(field, q, shape=(self.num_dofs,))
+
+    def reference_fk_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector position (3,) and position Jacobian (3, D) from MuJoCo C, float64.
+
+        Uses ``mj_kinematics``, ``mj_comPos`` and ``mj_jacSite``/``mj_jacBody``.
+        """
+        m = self.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = self.full_qpos(q)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jacp = np.zeros((3, m.nv))
+        if self.ee_kind == "site":
+            mujoco.mj_jacSite(m, d, jacp, None, self.ee_id)
+            pos = d.site_xpos[self.ee_id].copy()
+        else:
+            mujoco.mj_jacBody(m, d, jacp, None, self.ee_id)
+            pos = d.xpos[self.ee_id].copy()
+        return pos, jacp[:, list(self.dof_adr)]
+
+    def random_q(self, rng: np.random.Generator, num: int, margin: float = 0.0) -> np.ndarray:
+        """(num, D) uniform samples within the limits (unlimited joints: within +-pi)."""
+        lo = np.where(np.isfinite(self.lower), self.lower, -np.pi) + margin
+        hi = np.where(np.isfinite(self.upper), self.upper, np.pi) - margin
+        return rng.uniform(lo, hi, size=(num, self.num_dofs))
+
+
+def _compile(source: str | Path) -> mujoco.MjModel:
+    is_xml = isinstance(source, str) and source.lstrip().startswith("<")
+    try:
+        if is_xml:
+            return mujoco.MjModel.from_xml_string(source)
+        path = Path(source)
+        if not path.is_file():
+            raise ModelError(f"model file {str(path)!r} does not exist")
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ModelError:
+        raise
+    except Exception as exc:  # mujoco raises ValueError / FatalError with the compiler's message
+        where = "XML string" if is_xml else repr(str(source))
+        raise ModelError(f"MuJoCo could not compile the {where}: {exc}") from None
+
+
+def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
+    return [mujoco.mj_id2name(m, obj, i) or "" for i in range(count)]
+
+
+def _resolve_ee(m: mujoco.MjModel, ee: str) -> tuple[str, int, int]:
+    sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+    bodies = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
+    if ee in sites:
+        sid = sites.index(ee)
+        return "site", sid, int(m.site_bodyid[sid])
+    if ee in bodies and bodies.index(ee) > 0:
+        bid = bodies.index(ee)
+        return "body", bid, bid
+    valid = [f"site:{s}" for s in sites if s] + [f"body:{b}" for b in bodies[1:] if b]
+    raise UnknownNameError("end-effector (site or body)", ee, valid)
+
+
+def _path_joints(m: mujoco.MjModel, body: int) -> list[int]:
+    """Joint ids on the path root -> body, in kinematic order."""
+    bodies = []
+    while body > 0:
+        bodies.append(body)
+        body = int(m.body_parentid[body])
+    out = []
+    for b in reversed(bodies):
+        adr, num = int(m.body_jntadr[b]), int(m.body_jntnum[b])
+        out.extend(range(adr, adr + num))
+    return out
+
+
+def load_robot(
+    source: str | Path,
+    ee: str,
+    joints: Sequence[str] | None = None,
+    held: Mapping[str, float] | None = None,
+    q_start=None,
+    name: str | None = None,
+) -> Robot:
+    """Build a :class:`Robot` from an MJCF/URDF file or an MJCF string.
+
+    Args:
+        source: path of an MJCF or URDF file, or an XML string (starting with ``<``).
+        ee: end-effector site name, or body name (the body origin is used).
+        joints: chain joint names (any order; sorted root to tip). Default: all hinge/slide joints
+            on the path from the root to the end-effector.
+        held: values for joints outside the chain (default: the model's ``qpos0``).
+        q_start: (D,) default start posture (default: the middle of finite limits, else 0).
+        name: robot name (default: the model's name).
+
+    Returns:
+        The robot.
+
+    Raises:
+        ModelError: missing/uncompilable file, ball/free joint on the path, empty chain, or a
+            chosen joint that does not move the end-effector.
+        UnknownNameError: unknown end-effector or joint name (the message lists valid names).
+        InvalidInputError: bad ``held`` or ``q_start`` values.
+
+    Examples:
+        >>> robot = load_robot('<mujoco><worldbody><body><joint name="j" axis="0 0 1"/>'
+        ...     '<geom size=".1"/><site name="tip" pos="1 0 0"/></body></worldbody></mujoco>', ee="tip")
+        >>> robot.joint_names, robot.num_dofs
+        (('j',), 1)
+    """
+    m = _compile(source)
+    ee_kind, ee_id, ee_body = _resolve_ee(m, ee)
+    all_joints = _names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)
+    path = _path_joints(m, ee_body)
+    for j in path:
+        if int(m.jnt_type[j]) not in _SUPPORTED:
+            raise ModelError(
+                f"joint {all_joints[j]!r} on the path to {ee!r} is a {_TYPE_NAMES[int(m.jnt_type[j])]} joint;"
+                " only hinge and slide joints are supported (fix it in the model or end the chain below it)")
+    if joints is None:
+        chain = path
+    else:
+        chain = []
+        for jn in joints:
+            if jn not in all_joints:
+                raise UnknownNameError("joint", jn, [n for n in all_joints if n])
+            j = all_joints.index(jn)
+            if j not in path:
+                on_path = [all_joints[k] for k in path]
+                raise ModelError(f"joint {jn!r} does not move {ee!r}; joints on its path: {', '.join(on_path)}")
+            chain.append(j)
+        if len(set(chain)) != len(chain):
+            raise InvalidInputError("joints", f"names repeated: {list(joints)}")
+        chain = sorted(chain, key=path.index)
+    if not chain:
+        raise ModelError(f"the chain to {ee!r} has no hinge/slide joints; pass joints=... or choose another end-effector")
+
+    qpos_held = np.array(m.qpos0, dtype=float)
+    for jn, val in (held or {}).items():
+        if jn not in all_joints:
+            raise UnknownNameError("joint", jn, [n for n in all_joints if n])
+        j = all_joints.index(jn)
+        if j in chain:
+            raise InvalidInputError("held", f"joint {jn!r} is in the chain; hold only other joints")
+        if int(m.jnt_type[j]) not in _SUPPORTED:
+            raise InvalidInputError("held", f"joint {jn!r} is a {_TYPE_NAMES[int(m.jnt_type[j])]} joint; only scalar joints can be held")
+        qpos_held[m.jnt_qposadr[j]] = float(as_finite_array(f"held[{jn!r}]", val, ndim=0))
+
+    limited = np.asarray(m.jnt_limited[chain], dtype=bool)
+    rng = np.asarray(m.jnt_range[chain], dtype=float)
+    lower = np.where(limited, rng[:, 0], -np.inf)
+    upper = np.where(limited, rng[:, 1], np.inf)
+    if q_start is None:
+        q_start = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (np.nan_to_num(lower) + np.nan_to_num(upper)), 0.0)
+    q_start = as_finite_array("q_start", q_start, shape=(len(chain),))
+    return Robot(
+        name=name or m.names.split(b"\0")[0].decode() or "robot",
+        joint_names=tuple(all_joints[j] for j in chain),
+        ee_name=ee,
+        lower=lower,
+        upper=upper,
+        q_start=q_start,
+        model=m,
+        ee_kind=ee_kind,
+        ee_id=ee_id,
+        joint_ids=tuple(int(j) for j in chain),
+        qpos_adr=tuple(int(m.jnt_qposadr[j]) for j in chain),
+        dof_adr=tuple(int(m.jnt_dofadr[j]) for j in chain),
+        joint_types=tuple(_SUPPORTED[int(m.jnt_type[j])] for j in chain),
+        qpos_held=qpos_held,
+    )
+
+
+def coman() -> Robot:
+    """COMAN's waist + right arm (10 DoF), end-effector site ``right_hand`` (the RSoftHand frame).
+
+    Joints: WaistLat, WaistSag, WaistYaw, RShSag, RShLat, RShYaw, RElbj, RForearmPlate, RWrj1, RWrj2.
+    Frame: Waist (= base_link). ``q_start`` is :data:`COMAN_Q_START`; goals :data:`COMAN_GOALS`.
+    """
+    xml = resources.files("jaxhybrid.models").joinpath("coman_right_arm.xml").read_text()
+    return load_robot(xml, ee="right_hand", q_start=COMAN_Q_START, name="coman_right_arm")
+
+
+def planar_xml(num_links: int = 3, link_length: float | None = None) -> str:
+    """MJCF of a planar arm: ``num_links`` z-axis hinges in the x-y plane, site ``ee`` at the tip."""
+    length = 1.0 / num_links if link_length is None else link_length
+    body = f'<site name="ee" pos="{length} 0 0" size="0.01"/>'
+    for i in reversed(range(num_links)):
+        pos = "0 0 0" if i == 0 else f"{length} 0 0"
+        body = (f'<body name="link{i}" pos="{pos}"><joint name="joint{i}" axis="0 0 1" range="-2.6 2.6"/>'
+                f'<geom type="capsule" fromto="0 0 0 {length} 0 0" size="0.02"/>{body}</body>')
+    return (f'<mujoco model="planar_arm_{num_links}"><compiler angle="radian" autolimits="true"/>'
+            f"<worldbody>{body}</worldbody></mujoco>")
+
+
+def planar_arm(num_links: int = 3) -> Robot:
+    """A planar arm of ``num_links`` revolute links (total length 1 m), site ``ee`` at the tip.
+
+    ``q_start`` bends every joint by 0.4 rad (away from the stretched singularity).
+    """
+    if not isinstance(num_links, (int, np.integer)) or num_links < 1:
+        raise InvalidInputError("num_links", f"must be a positive integer, got {num_links!r}")
+    return load_robot(planar_xml(int(num_links)), ee="ee", q_start=np.full(int(num_links), 0.4))

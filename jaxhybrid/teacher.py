@@ -1,0 +1,196 @@
+"""A demonstration generator ("teacher") for the paper's two COMAN tasks.
+
+The paper's COMAN recordings are not public, so demonstrations come from a scripted teacher that
+moves in **joint space** with a posture style of its own; Cartesian positions are then obtained by
+forward kinematics, so both spaces are exactly consistent, as in a kinesthetic recording.
+
+How the teacher moves towards a Cartesian goal ``g`` (all host-side NumPy + MuJoCo C):
+
+1. Final posture ``q_g``: damped-least-squares IK of the position ``g`` from the start posture
+   with a null-space attractor towards the teacher's *style posture* (torso turned and bent, elbow
+   out and strongly flexed). Plain ``theta = 0`` IK is the minimum-norm motion and does not produce
+   this style, which is what makes the hybrid experiment informative (measured in the tests).
+2. ``handshake``: a minimum-jerk reach ``q_start -> q_g`` over the first ``reach_fraction`` of the
+   movement (the torso lags the arm a little), then a waving motion carried mainly by the elbow
+   (``waves`` cycles under a ``sin`` envelope, a small shoulder-yaw co-motion), ending at rest at
+   ``q_g``.
+3. ``striking``: a wind-up away from the target, then a fast minimum-jerk swing through the target
+   that ends, at rest, at ``q_g`` (the goal is the end of the swing).
+
+Variation between demonstrations is controlled by one seed: goals scattered around the nominal
+goal, wave amplitude and phase timing jittered by a few percent. Because the teacher can
+demonstrate any goal, ``demonstrate(goal)`` with the nominal style is the ground truth for an
+unseen goal (never used for fitting).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from jaxhybrid.errors import InvalidInputError
+
+TASKS = ("handshake", "striking")
+
+# Style of the teacher on COMAN (radians), by joint name; joints not named keep their start value.
+COMAN_HANDSHAKE_STYLE: Mapping[str, float] = {
+    "WaistLat": 0.0,
+    "WaistSag": 0.25,
+    "WaistYaw": -0.45,
+    "RShLat": -0.6,
+    "RShYaw": 0.5,
+    "RElbj": -1.6,
+    "RForearmPlate": 0.6,
+    "RWrj1": 0.2,
+}
+COMAN_STRIKING_STYLE: Mapping[str, float] = {
+    "WaistSag": 0.15,
+    "WaistYaw": 0.5,
+    "RShLat": -0.3,
+    "RShYaw": -0.4,
+    "RElbj": -0.5,
+}
+
+
+def minimum_jerk(u: np.ndarray) -> np.ndarray:
+    """Minimum-jerk profile ``10u^3 - 15u^4 + 6u^5`` on ``u`` clipped to [0, 1]."""
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10 - 15 * u + 6 * u**2)
+
+
+@dataclass(frozen=True)
+class Teacher:
+    """Scripted demonstrator for one robot and task.
+
+    Attributes:
+        fk_jac: host function q (D,) -> (position (3,), position Jacobian (3, D)), e.g.
+            ``Robot.reference_fk_and_jacobian`` (MuJoCo C).
+        joint_names: (D,) names of the chain's joints.
+        q_start: (D,) start posture; lower, upper: (D,) joint limits.
+        task: ``"handshake"`` or ``"striking"``.
+        style: joint name -> preferred angle of the teacher.
+        duration: seconds (the paper's tau = 7 s); num_steps: samples per demo.
+    """
+
+    fk_jac: Callable
+    joint_names: tuple
+    q_start: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    task: str = "handshake"
+    style: Mapping[str, float] = field(default_factory=lambda: dict(COMAN_HANDSHAKE_STYLE))
+    duration: float = 7.0
+    num_steps: int = 700
+    reach_fraction: float = 0.6
+    waves: int = 2
+    wave_amplitude: float = 0.35  # rad, elbow
+    windup_fraction: float = 0.45
+
+    def __post_init__(self):
+        if self.task not in TASKS:
+            raise InvalidInputError("task", f"must be one of {TASKS}, got {self.task!r}")
+        unknown = sorted(set(self.style) - set(self.joint_names))
+        if unknown:
+            raise InvalidInputError("style", f"unknown joints {unknown}; the chain has {list(self.joint_names)}")
+        if self.num_steps < 3 or self.duration <= 0:
+            raise InvalidInputError("num_steps/duration", "need num_steps >= 3 and duration > 0")
+
+    # ----------------------------------------------------------------- postures
+    def style_posture(self) -> np.ndarray:
+        q = np.array(self.q_start, dtype=float)
+        for name, value in self.style.items():
+            q[self.joint_names.index(name)] = value
+        return np.clip(q, self.lower, self.upper)
+
+    def final_posture(self, goal, *, iters: int = 400, tol: float = 1e-6) -> tuple[np.ndarray, float]:
+        """IK of ``goal`` with a null-space pull towards the style posture; returns (q_g, error in m)."""
+        goal = np.asarray(goal, dtype=float)
+        q = np.array(self.q_start, dtype=float)
+        q_style = self.style_posture()
+        margin = 1e-3
+        for _ in range(iters):
+            pos, jac = self.fk_jac(q)
+            err = goal - pos
+            jjt = jac @ jac.T + 1e-4 * np.eye(3)
+            pinv = jac.T @ np.linalg.inv(jjt)
+            step = pinv @ (0.5 * err)
+            pull = 0.2 * (q_style - q)
+            step += pull - pinv @ (jac @ pull)
+            q = np.clip(q + step, self.lower + margin, self.upper - margin)
+            if np.linalg.norm(err) < tol and np.linalg.norm(pull) < 1e-4:
+                break
+        err = float(np.linalg.norm(goal - self.fk_jac(q)[0]))
+        return q, err
+
+    # ---------------------------------------------------------------- movements
+    def joint_trajectory(self, goal, *, amplitude_scale: float = 1.0, timing_scale: float = 1.0) -> np.ndarray:
+        """(N, D) joint trajectory towards ``goal`` (the end posture reaches it exactly)."""
+        q_goal, err = self.final_posture(goal)
+        if err > 1e-3:
+            raise InvalidInputError("goal", f"{np.round(goal, 4).tolist()} is out of the teacher's reach ({err * 1e3:.1f} mm)")
+        u = np.linspace(0.0, 1.0, self.num_steps)[:, None]
+        dq = q_goal - self.q_start
+        names = self.joint_names
+        if self.task == "handshake":
+            t_reach = self.reach_fraction * timing_scale
+            lag = np.array([0.15 if n.startswith("Waist") else 0.0 for n in names])  # torso lags the arm
+            prog = minimum_jerk((u - lag * t_reach) / (t_reach * (1.0 - lag) + 1e-12))
+            q = self.q_start + prog * dq
+            w = np.clip((u - t_reach) / (1.0 - t_reach), 0.0, 1.0)
+            wave = np.sin(2 * np.pi * self.waves * w) * np.sin(np.pi * w)
+            amp = np.zeros(len(names))
+            for name, share in (("RElbj", 1.0), ("RShYaw", 0.25), ("RForearmPlate", 0.15)):
+                if name in names:
+                    amp[names.index(name)] = share * self.wave_amplitude * amplitude_scale
+            q = q + wave * amp
+        else:  # striking: wind-up (away from the target), then a fast swing through it
+            t_wind = self.windup_fraction * timing_scale
+            q_back = self.q_start - 0.6 * amplitude_scale * dq
+            q_back = np.clip(q_back, self.lower + 1e-3, self.upper - 1e-3)
+            wind = minimum_jerk(u / t_wind)
+            swing = minimum_jerk((u - t_wind) / 0.3)
+            q = self.q_start + wind * (q_back - self.q_start) + swing * (q_goal - q_back)
+        return np.clip(q, self.lower, self.upper)
+
+    def demonstrate(self, goal, *, amplitude_scale: float = 1.0, timing_scale: float = 1.0):
+        """One demonstration in both spaces: (time (N,), cartesian (N,3), joints (N,D))."""
+        q = self.joint_trajectory(goal, amplitude_scale=amplitude_scale, timing_scale=timing_scale)
+        x = np.stack([self.fk_jac(qi)[0] for qi in q])
+        t = np.linspace(0.0, self.duration, self.num_steps)
+        return t, x, q
+
+    def demonstrations(self, goal, num_demos: int = 4, *, spread: float = 0.04, seed: int = 0):
+        """``num_demos`` demos towards goals scattered (``spread`` m) around ``goal``, jittered by seed.
+
+        Returns: time (M, N), cartesian (M, N, 3), joints (M, N, D), goals (M, 3).
+        """
+        rng = np.random.default_rng(seed)
+        goal = np.asarray(goal, dtype=float)
+        corners = np.array([[1, 1, 0], [1, -1, 0], [-1, 1, 1], [-1, -1, -1]], dtype=float)
+        offsets = (corners[np.arange(num_demos) % 4] + 0.3 * rng.standard_normal((num_demos, 3))) * spread
+        out_t, out_x, out_q = [], [], []
+        for m in range(num_demos):
+            t, x, q = self.demonstrate(
+                goal + offsets[m],
+                amplitude_scale=1.0 + 0.1 * rng.standard_normal(),
+                timing_scale=1.0 + 0.04 * rng.standard_normal(),
+            )
+            out_t.append(t), out_x.append(x), out_q.append(q)
+        return np.stack(out_t), np.stack(out_x), np.stack(out_q), goal + offsets
+
+
+def coman_teacher(robot, task: str = "handshake", **kwargs) -> Teacher:
+    """The teacher for the built-in COMAN robot (``jaxhybrid.robot.coman()``) and a task."""
+    style = COMAN_HANDSHAKE_STYLE if task == "handshake" else COMAN_STRIKING_STYLE
+    return Teacher(
+        fk_jac=robot.reference_fk_and_jacobian,
+        joint_names=tuple(robot.joint_names),
+        q_start=np.asarray(robot.q_start, dtype=float),
+        lower=np.asarray(robot.lower, dtype=float),
+        upper=np.asarray(robot.upper, dtype=float),
+        task=task,
+        style=dict(style),
+        **kwargs,
+    )
