@@ -159,7 +159,7 @@ def moments_from_responsibilities(x: Array, resp: Array, reg) -> GMM:
     diff = x[None, :, :] - means[:, None, :]  # (K, N, D)
     weighted = diff * resp.T[:, :, None]
     cov = jnp.einsum("knd,kne->kde", weighted, diff) / nk[:, None, None]
-    cov = cov + reg * jnp.eye(x.shape[-1], dtype=x.dtype)
+    cov = cov + reg * jnp.eye(x.shape[-1], dtype=x.dtype)[None]
     return GMM(weights=nk / jnp.sum(nk), means=means, covariances=cov)
 
 
@@ -272,14 +272,14 @@ def init_kmeans_pp(key: Array, x: Array, num_components: int, reg=1e-6, num_kmea
     keys = jax.random.split(key, num_components)
     first = x[jax.random.randint(keys[0], (), 0, n)]
     centers = jnp.zeros((num_components, x.shape[1]), x.dtype).at[0].set(first)
-    min_d2 = jnp.sum(jnp.square(x - first), axis=-1)
+    min_d2 = jnp.sum(jnp.square(x - first[None, :]), axis=-1)
     tiny = jnp.finfo(x.dtype).tiny
 
     def seed(k, carry):
         centers, min_d2 = carry
         logits = jnp.where(jnp.sum(min_d2) > 0, jnp.log(min_d2 + tiny), 0.0)
         c = x[jax.random.categorical(keys[k], logits)]
-        return centers.at[k].set(c), jnp.minimum(min_d2, jnp.sum(jnp.square(x - c), axis=-1))
+        return centers.at[k].set(c), jnp.minimum(min_d2, jnp.sum(jnp.square(x - c[None, :]), axis=-1))
 
     centers, _ = lax.fori_loop(1, num_components, seed, (centers, min_d2))
 

@@ -1,0 +1,3 @@
+kind: attractor
+num_basis: 5     # rbf only
+gain: 1.0        # attractor only

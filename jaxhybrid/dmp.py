@@ -1,0 +1,320 @@
+"""Dynamic movement primitives (paper eq. 1) and their Euler rollout (the steps of eq. 7 / 10).
+
+The transformation system, in the tau-scaled form, per dimension (diagonal gains):
+
+.. math:: \\tau^2 \\ddot y = K^p (g - y) - \\tau K^v \\dot y + s f, \\qquad s = \\exp(-\\alpha t / \\tau)
+
+discretised with the semi-implicit Euler scheme used throughout jaxhybrid, for n = 1..N-1:
+
+.. math::
+    \\ddot y_n = (K^p (g - y_{n-1}) - \\tau K^v \\dot y_{n-1} + s_n f_n) / \\tau^2, \\quad
+    \\dot y_n = \\dot y_{n-1} + \\ddot y_n\\,\\Delta t, \\quad
+    y_n = y_{n-1} + \\dot y_{n-1}\\Delta t + \\ddot y_n \\Delta t^2
+
+with :math:`y_0` given, :math:`\\dot y_0` given or zero and :math:`\\ddot y_0 = 0`.
+The scheme is linear in :math:`(y_0, g, \\dot y_0, f)`; :func:`affine_rollout` gives the closed form
+coefficients once so that rollouts towards many goals are one broadcasted product.
+
+Defaults of :func:`make_dmp_params` and why:
+
+* ``alpha = 4``: the phase reaches :math:`s = e^{-4} \\approx 0.018` at :math:`t = \\tau`, i.e. the
+  forcing term has faded to ~2 % at the end of a demonstration when ``tau`` is set to its duration,
+  while keeping :math:`1/s` (which scales the extracted forcing) below ~55.
+* ``kp = 100`` (so ``kv = 20``): in real time the spring has natural frequency
+  :math:`\\sqrt{K^p}/\\tau = 10/\\tau`, i.e. a time constant of a tenth of the movement duration, so
+  the system settles at the goal within the last ~30-40 % of the movement once the forcing fades.
+  With ``dt = tau / (N-1)`` and N >= 100 the Euler step is far inside its stability region.
+* ``kv = 2 sqrt(kp)``: critical damping of the tau-scaled system (damping ratio
+  :math:`K^v / (2\\sqrt{K^p}) = 1`), no overshoot.
+
+Examples:
+    >>> import jax.numpy as jnp
+    >>> from jaxhybrid.dmp import make_dmp_params, rollout
+    >>> params = make_dmp_params(2, tau=1.0, dt=0.01)
+    >>> traj = rollout(params, jnp.zeros(2), jnp.ones(2), jnp.zeros((101, 2)))
+    >>> traj.position.shape
+    (101, 2)
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from jaxhybrid._validate import as_finite_array, positive
+from jaxhybrid.errors import InvalidInputError
+
+Array = jax.Array
+
+DEFAULT_ALPHA = 4.0
+DEFAULT_KP = 100.0
+
+
+class DMPParams(NamedTuple):
+    """Parameters of a D-dimensional DMP (eq. 1), all arrays (traced, vmappable).
+
+    Attributes:
+        tau: () temporal scaling (seconds; the movement duration by convention).
+        alpha: () phase decay rate.
+        kp: (D,) stiffness gains.
+        kv: (D,) damping gains (of the tau-scaled form).
+        dt: () integration step (seconds).
+    """
+
+    tau: Array
+    alpha: Array
+    kp: Array
+    kv: Array
+    dt: Array
+
+
+def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv=None, dt) -> DMPParams:
+    """Build validated :class:`DMPParams` (eager).
+
+    Args:
+        dim: number of DMP dimensions D >= 1.
+        tau: temporal scaling > 0 (the movement duration, in seconds).
+        alpha: phase decay > 0 (default 4: :math:`s(\\tau) \\approx 0.018`, see the module docstring).
+        kp: stiffness > 0, scalar or (D,) (default 100).
+        kv: damping > 0, scalar or (D,); ``None`` gives the critically damped :math:`2\\sqrt{K^p}`.
+        dt: integration step > 0 (seconds).
+
+    Returns:
+        The parameters, in the default float dtype.
+
+    Raises:
+        InvalidInputError: naming the offending field.
+    """
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise InvalidInputError("dim", f"must be an integer >= 1, got {dim!r}")
+    for name, value in (("tau", tau), ("alpha", alpha), ("dt", dt)):
+        as_finite_array(name, value, ndim=0)
+        positive(name, value)
+
+    def gains(name, value):
+        arr = positive(name, value)
+        if arr.ndim > 1 or arr.size not in (1, dim):
+            raise InvalidInputError(name, f"must be a scalar or have shape ({dim},), got shape {arr.shape}")
+        return np.broadcast_to(arr.reshape(-1), (dim,))
+
+    kp_arr = gains("kp", kp)
+    kv_arr = 2.0 * np.sqrt(kp_arr) if kv is None else gains("kv", kv)
+    f = jnp.result_type(float)
+    return DMPParams(
+        tau=jnp.asarray(tau, f), alpha=jnp.asarray(alpha, f), kp=jnp.asarray(kp_arr, f), kv=jnp.asarray(kv_arr, f),
+        dt=jnp.asarray(dt, f),
+    )
+
+
+def phase(params: DMPParams, num_steps: int) -> Array:
+    """Phase variable :math:`s_n = \\exp(-\\alpha n \\Delta t / \\tau)`, n = 0..N-1.
+
+    Args:
+        params: DMP parameters.
+        num_steps: static N.
+
+    Returns:
+        (N,) phases, from 1 decreasing.
+    """
+    n = jnp.arange(num_steps, dtype=params.dt.dtype)
+    return jnp.exp(-params.alpha * n * params.dt / params.tau)
+
+
+class DMPTrajectory(NamedTuple):
+    """A rolled-out trajectory.
+
+    Attributes:
+        position: (N, D) positions.
+        velocity: (N, D) velocities.
+        acceleration: (N, D) accelerations (row 0 is zero).
+    """
+
+    position: Array
+    velocity: Array
+    acceleration: Array
+
+
+def _step_coefficients(params: DMPParams):
+    """Per-dimension coefficients of one Euler step: acc = c_p*y + c_v*yd + c_g*g + c_f*(s f)."""
+    inv_tau2 = 1.0 / jnp.square(params.tau)
+    c_p = -params.kp * inv_tau2
+    c_v = -params.kv / params.tau
+    return c_p, c_v, -c_p, inv_tau2
+
+
+def rollout(params: DMPParams, y0: Array, goal: Array, forcing: Array, yd0: Array | None = None) -> DMPTrajectory:
+    """Integrate the DMP with the Euler scheme of the module docstring (a ``lax.scan``).
+
+    Args:
+        params: DMP parameters (D dimensions).
+        y0: (D,) start position.
+        goal: (D,) goal.
+        forcing: (N, D) forcing values :math:`f_n`; ``forcing[0]`` is unused.
+        yd0: (D,) start velocity, zero if ``None``.
+
+    Returns:
+        A :class:`DMPTrajectory` of N steps.
+    """
+    num_steps = forcing.shape[0]
+    y0 = jnp.asarray(y0, forcing.dtype)
+    yd0 = jnp.zeros_like(y0) if yd0 is None else jnp.asarray(yd0, forcing.dtype)
+    c_p, c_v, c_g, c_f = _step_coefficients(params)
+    dt = params.dt
+    drive = (c_g * goal)[None, :] + c_f * phase(params, num_steps)[1:, None] * forcing[1:]  # (N-1, D)
+
+    def step(carry, u):
+        y, yd = carry
+        acc = c_p * y + c_v * yd + u
+        yd_new = yd + acc * dt
+        y_new = y + yd * dt + acc * (dt * dt)
+        return (y_new, yd_new), (y_new, yd_new, acc)
+
+    _, (pos, vel, acc) = lax.scan(step, (y0, yd0), drive, unroll=8)
+    return DMPTrajectory(
+        position=jnp.concatenate([y0[None], pos], axis=0),
+        velocity=jnp.concatenate([yd0[None], vel], axis=0),
+        acceleration=jnp.concatenate([jnp.zeros_like(y0)[None], acc], axis=0),
+    )
+
+
+def extract_forcing(
+    params: DMPParams,
+    positions: Array,
+    goal: Array | None = None,
+    velocities: Array | None = None,
+    accelerations: Array | None = None,
+) -> Array:
+    """Forcing term that reproduces a demonstration.
+
+    With ``velocities`` and ``accelerations`` both ``None``, finite differences consistent with the
+    Euler scheme are used (:math:`\\dot y_n = (y_n - y_{n-1})/\\Delta t`, :math:`\\dot y_0 = 0`,
+    :math:`\\ddot y_n = (\\dot y_n - \\dot y_{n-1})/\\Delta t`) and
+
+    .. math:: f_n = (\\tau^2 \\ddot y_n - K^p (g - y_{n-1}) + \\tau K^v \\dot y_{n-1}) / s_n, \\quad f_0 := f_1,
+
+    so that ``rollout(params, positions[0], goal, f)`` reproduces ``positions`` to round-off.
+    If either derivative is given, the continuous form
+    :math:`f_n = (\\tau^2 \\ddot y_n - K^p (g - y_n) + \\tau K^v \\dot y_n)/s_n` is used, the missing one
+    obtained by ``jnp.gradient`` (central differences).
+
+    Args:
+        params: DMP parameters (D dimensions).
+        positions: (N, D) demonstrated positions, N >= 2.
+        goal: (D,) goal, ``positions[-1]`` if ``None``.
+        velocities: optional (N, D) velocities.
+        accelerations: optional (N, D) accelerations.
+
+    Returns:
+        (N, D) forcing values.
+    """
+    num_steps = positions.shape[0]
+    goal = positions[-1] if goal is None else goal
+    s = phase(params, num_steps)[:, None]
+    tau, dt = params.tau, params.dt
+    kp, kv, goal = params.kp[None, :], params.kv[None, :], goal[None, :]
+    if velocities is None and accelerations is None:
+        vel = jnp.concatenate([jnp.zeros_like(positions[:1]), jnp.diff(positions, axis=0) / dt], axis=0)
+        acc = jnp.diff(vel, axis=0) / dt  # acc_n for n = 1..N-1
+        f = (tau**2 * acc - kp * (goal - positions[:-1]) + tau * kv * vel[:-1]) / s[1:]
+        return jnp.concatenate([f[:1], f], axis=0)
+    vel = jnp.gradient(positions, dt, axis=0) if velocities is None else velocities
+    acc = jnp.gradient(vel, dt, axis=0) if accelerations is None else accelerations
+    return (tau**2 * acc - kp * (goal - positions) + tau * kv * vel) / s
+
+
+class AffineRollout(NamedTuple):
+    """Coefficients of a rolled-out quantity as an affine function of (y0, goal, yd0).
+
+    ``value_n = start_n * y0 + goal_n * g + start_velocity_n * yd0 + offset_n`` elementwise per
+    dimension (diagonal gains); see :func:`apply_affine`.
+
+    Attributes:
+        start: (N, D) coefficient of the start position.
+        goal: (N, D) coefficient of the goal.
+        start_velocity: (N, D) coefficient of the start velocity.
+        offset: (N, D) contribution of the forcing term.
+    """
+
+    start: Array
+    goal: Array
+    start_velocity: Array
+    offset: Array
+
+
+class AffineTrajectory(NamedTuple):
+    """Affine coefficients of position, velocity and acceleration (see :func:`affine_trajectory`)."""
+
+    position: AffineRollout
+    velocity: AffineRollout
+    acceleration: AffineRollout
+
+
+def affine_trajectory(params: DMPParams, forcing: Array) -> AffineTrajectory:
+    """Closed-form coefficients of the whole :func:`rollout` as affine functions of (y0, g, yd0).
+
+    By linearity, the four coefficient sets are the rollouts of the unit start, the unit goal, the
+    unit start velocity (all without forcing) and of the forcing alone (from rest at zero), run as
+    one vmapped scan.
+
+    Args:
+        params: DMP parameters (D dimensions).
+        forcing: (N, D) forcing values (row 0 unused).
+
+    Returns:
+        An :class:`AffineTrajectory`, every field (N, D).
+    """
+    dim = forcing.shape[-1]
+    ones, zeros = jnp.ones(dim, forcing.dtype), jnp.zeros(dim, forcing.dtype)
+    y0s = jnp.stack([ones, zeros, zeros, zeros])
+    goals = jnp.stack([zeros, ones, zeros, zeros])
+    yd0s = jnp.stack([zeros, zeros, ones, zeros])
+    scales = jnp.asarray([0.0, 0.0, 0.0, 1.0], forcing.dtype)
+
+    def one(y0, g, yd0, scale):
+        return rollout(params, y0, g, scale * forcing, yd0)
+
+    traj = jax.vmap(one)(y0s, goals, yd0s, scales)
+    return AffineTrajectory(*(AffineRollout(*field) for field in traj))
+
+
+def affine_rollout(params: DMPParams, forcing: Array) -> AffineRollout:
+    """Closed-form position coefficients of :func:`rollout` (see :func:`affine_trajectory`).
+
+    Args:
+        params: DMP parameters (D dimensions).
+        forcing: (N, D) forcing values (row 0 unused).
+
+    Returns:
+        An :class:`AffineRollout`, every field (N, D).
+    """
+    return affine_trajectory(params, forcing).position
+
+
+def apply_affine(aff: AffineRollout, y0: Array, goal: Array, yd0: Array | None = None) -> Array:
+    """Evaluate affine rollout coefficients for given start, goal and start velocity.
+
+    Args:
+        aff: coefficients, fields (N, D).
+        y0: (..., D) start positions.
+        goal: (..., D) goals; leading axes of ``y0``, ``goal`` and ``yd0`` broadcast together.
+        yd0: (..., D) start velocities, zero if ``None``.
+
+    Returns:
+        (..., N, D), e.g. goal (B, D) gives (B, N, D).
+    """
+    terms = [(aff.start, jnp.asarray(y0)), (aff.goal, jnp.asarray(goal))]
+    if yd0 is not None:
+        terms.append((aff.start_velocity, jnp.asarray(yd0)))
+    rank = max(v.ndim for _, v in terms) + 1
+
+    def lift(a):  # explicit leading axes (rank promotion may be set to "raise")
+        return a.reshape((1,) * (rank - a.ndim) + a.shape)
+
+    out = lift(aff.offset)
+    for coef, value in terms:
+        out = out + lift(coef) * lift(value[..., None, :])
+    return out

@@ -1,0 +1,324 @@
+"""The paper's experiment end to end (hydra-free; ``experiments/run.py`` is the hydra front end).
+
+:func:`run_experiment` takes a plain nested dict (the composed hydra config), builds the robot, the
+teacher's demonstrations, the hybrid model, then for every goal runs the reward-weighted search
+(all goals x runs x rollouts of an update in one jitted call), the theta = 0 baseline, the gradient
+variant and CMA-ES, and writes figures and ``metrics.json`` (atomically) into ``out_dir``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxhybrid import hybrid, nullspace as ns, plots
+from jaxhybrid.demos import make_demonstrations
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.gmm import EMConfig
+from jaxhybrid.gradient import run_gradient
+from jaxhybrid.robot import coman
+from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.teacher import coman_teacher
+
+DEFAULTS = {
+    "robot": {"name": "coman"},
+    "task": {"name": "handshake", "demo_goal": [0.25, -0.20, 0.15], "spread": 0.04, "num_demos": 4,
+             "demo_seed": 0, "goals": [[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]], "tau": 7.0, "num_steps": 700},
+    "optimizer": {"num_runs": 5, "num_updates": 250, "num_rollouts": 32, "c": 3.0, "sigma_eps": 1e-4,
+                  "weighting": "paper", "chunk": 50},
+    "gradient": {"enabled": True, "learning_rate": 0.01, "num_steps": 250},
+    "cmaes": {"enabled": True, "sigma0": 0.01, "population": 32},
+    "nullspace": {"kind": "constant", "num_basis": 5, "gain": 1.0},
+    "cost": {"gamma": [0.01, 0.1, 1.0], "d_floor": 1e-2, "num_components": 4, "cost_feedback": False},
+    "ik": {"feedback": True},
+    "seed": 0,
+    "figures": True,
+}
+
+
+def merge(base: dict, override: dict | None) -> dict:
+    """Recursive dict merge (override wins); unknown top-level keys are rejected."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for k, v in (override or {}).items():
+        if k not in out:
+            raise InvalidInputError(f"config.{k}", f"unknown setting; known: {sorted(out)}")
+        out[k] = merge(out[k], v) if isinstance(out[k], dict) and isinstance(v, dict) else v
+    return out
+
+
+def make_nullspace(cfg: dict, robot):
+    kind = cfg["kind"]
+    d = robot.num_dofs
+    if kind == "constant":
+        return ns.ConstantVelocity(d)
+    if kind == "rbf":
+        return ns.RBFVelocity(d, int(cfg["num_basis"]))
+    if kind == "attractor":
+        return ns.PostureAttractor(d, float(cfg["gain"]), tuple(float(v) for v in robot.q_start))
+    raise InvalidInputError("nullspace.kind", f"must be constant, rbf or attractor, got {kind!r}")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "numpy", "evosax", "hydra-core"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    out["device"] = str(jax.devices()[0])
+    return out
+
+
+def write_json_atomic(path: Path, data) -> None:
+    """Write JSON through a temporary file in the same folder and rename (never a half file)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=2, default=float)
+    os.replace(tmp, path)
+
+
+def _timed(fn, *args):
+    """(compile seconds, run seconds, result) of jit-compiled ``fn``."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    t1 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*args))
+    return t1 - t0, time.perf_counter() - t1, out, compiled
+
+
+def _stats(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    return {"mean": float(x.mean()), "std": float(x.std()), "min": float(x.min()), "max": float(x.max())}
+
+
+def joint_rms(q, q_ref) -> np.ndarray:
+    """RMS over time of the joint-space distance ||q_n - q_ref_n|| (rad)."""
+    return np.sqrt(np.mean(np.sum((np.asarray(q) - np.asarray(q_ref)) ** 2, axis=-1), axis=-1))
+
+
+def setup(cfg: dict):
+    """Robot, kinematics, teacher, demos, hybrid model (everything before the optimisation)."""
+    if cfg["robot"]["name"] != "coman":
+        raise InvalidInputError("robot.name", f"the paper's tasks are scripted for COMAN only, got {cfg['robot']['name']!r}")
+    robot = coman()
+    kin = robot.chain()
+    task = cfg["task"]
+    teacher = coman_teacher(robot, task["name"], duration=float(task["tau"]), num_steps=int(task["num_steps"]))
+    t, x, q, demo_goals = teacher.demonstrations(task["demo_goal"], int(task["num_demos"]),
+                                                  spread=float(task["spread"]), seed=int(task["demo_seed"]))
+    demos = make_demonstrations(list(t), list(x), list(q))
+    c = cfg["cost"]
+    params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
+    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(),
+                                  ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]))
+    model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)
+    return robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig
+
+
+def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = print) -> dict:
+    """Run the configured experiment and write figures + ``metrics.json`` into ``out_dir``."""
+    cfg = merge(DEFAULTS, cfg)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    goals = jnp.asarray(hybrid.check_goals(cfg["task"]["goals"], "task.goals").reshape(-1, 3), jnp.float32)
+    opt = cfg["optimizer"]
+    sconfig = SearchConfig(int(opt["num_rollouts"]), int(opt["chunk"]), str(opt["weighting"]))
+    num_updates = int(opt["num_updates"])
+    if num_updates % sconfig.num_updates:
+        raise InvalidInputError("optimizer.chunk", f"must divide optimizer.num_updates={num_updates}")
+
+    progress(f"[setup] task={cfg['task']['name']}  goals={np.asarray(goals).tolist()}  device={jax.devices()[0]}")
+    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg)
+    nspace = make_nullspace(cfg["nullspace"], robot)
+    sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
+    num_runs, num_goals = int(opt["num_runs"]), goals.shape[0]
+    progress(f"[setup] demos {demos.joints.shape}, GMM log-lik cart {float(em_info[0].log_likelihood):.2f} "
+             f"joint {float(em_info[1].log_likelihood):.2f}  ({time.perf_counter() - t_start:.1f} s)")
+
+    truths = [teacher.demonstrate(np.asarray(g)) for g in np.asarray(goals)]
+    truth_q = np.stack([tr[2] for tr in truths])
+    truth_x = np.stack([tr[1] for tr in truths])
+    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0))(model, goals)
+
+    # ---- baseline (theta = 0)
+    base_fn = jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig))
+    cbase, tbase, base, _ = _timed(base_fn, problems)
+    progress(f"[baseline] goal errors {np.round(np.asarray(base.goal_error) * 1e3, 3).tolist()} mm")
+
+    # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
+    theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
+
+    def search_chunk(keys, thetas):
+        def one(key, theta, problem):
+            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+            return run_search(key, fn, theta, sparams, sconfig)
+        return jax.vmap(jax.vmap(one, in_axes=(0, 0, None)), in_axes=(0, 0, 0))(keys, thetas, problems)
+
+    key = jax.random.key(int(cfg["seed"]))
+    keys = jax.random.split(key, num_updates // sconfig.num_updates * num_goals * num_runs).reshape(
+        num_updates // sconfig.num_updates, num_goals, num_runs)
+    t0 = time.perf_counter()
+    compiled = jax.jit(search_chunk).lower(keys[0], theta0).compile()
+    c_search = time.perf_counter() - t0
+    theta, traces = theta0, []
+    t0 = time.perf_counter()
+    for i in range(keys.shape[0]):
+        theta, tr = compiled(keys[i], theta)
+        jax.block_until_ready(theta)
+        traces.append(jax.device_get(tr))
+        progress(f"[search] update {(i + 1) * sconfig.num_updates}/{num_updates}: mean cost per goal "
+                 f"{np.round(np.asarray(tr.cost[..., -1]).mean(-1), 2).tolist()}  ({time.perf_counter() - t0:.1f} s)")
+    w_search = time.perf_counter() - t0
+    cost_curve = np.concatenate([np.asarray(t.cost) for t in traces], axis=-1)  # (G, R, U)
+    theta_hist = np.concatenate([np.asarray(t.theta) for t in traces], axis=-2)  # (G, R, U, P)
+
+    eval_fn = jax.vmap(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig),
+                                in_axes=(None, 0)), in_axes=(0, 0))
+    final = jax.jit(eval_fn)(problems, theta)
+    initial = jax.jit(eval_fn)(problems, theta0)
+
+    # ---- gradient variant (Adam through the IK pass) and CMA-ES, one run per goal and seed
+    g_cfg, e_cfg = cfg["gradient"], cfg["cmaes"]
+    grad_res = cma_res = None
+    if g_cfg["enabled"]:
+        steps = int(g_cfg["num_steps"])
+
+        def grad_all(problems):
+            def one(problem):
+                fn = lambda th: hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig).cost.total  # noqa: E731
+                return run_gradient(fn, jnp.zeros(nspace.num_params), optax.adam(float(g_cfg["learning_rate"])), steps)
+            return jax.vmap(one)(problems)
+
+        c_grad, w_grad, (g_theta, g_trace), _ = _timed(grad_all, problems)
+        grad_final = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))(problems, g_theta)
+        grad_res = (c_grad, w_grad, g_trace, grad_final)
+        progress(f"[gradient] final cost {np.round(np.asarray(grad_final.cost.total), 2).tolist()}  ({w_grad:.1f} s)")
+    if e_cfg["enabled"]:
+        from jaxhybrid.cmaes import run_cmaes
+
+        def cma_all(keys, problems):
+            def one(key, problem):
+                fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+                return run_cmaes(key, fn, jnp.zeros(nspace.num_params), sigma0=float(e_cfg["sigma0"]),
+                                 population_size=int(e_cfg["population"]), num_generations=num_updates)
+            return jax.vmap(one)(keys, problems)
+
+        c_cma, w_cma, (e_theta, e_trace), _ = _timed(cma_all, jax.random.split(jax.random.fold_in(key, 1), num_goals), problems)
+        cma_final = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))(problems, e_theta)
+        cma_res = (c_cma, w_cma, e_trace, cma_final)
+        progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({w_cma:.1f} s)")
+
+    # ---- metrics
+    metrics = {"settings": cfg, "versions": versions(), "goals": {}, "timing": {}}
+    metrics["timing"] = {
+        "search": {"compile_s": c_search, "wall_s": w_search,
+                   "rollouts": num_goals * num_runs * (sconfig.num_rollouts + 1) * num_updates},
+        "baseline": {"compile_s": cbase, "wall_s": tbase},
+    }
+    if grad_res:
+        metrics["timing"]["gradient"] = {"compile_s": grad_res[0], "wall_s": grad_res[1]}
+    if cma_res:
+        metrics["timing"]["cmaes"] = {"compile_s": cma_res[0], "wall_s": cma_res[1]}
+    metrics["em"] = {"cartesian_loglik": float(em_info[0].log_likelihood), "joint_loglik": float(em_info[1].log_likelihood),
+                     "cartesian_iters": int(em_info[0].num_iter), "joint_iters": int(em_info[1].num_iter)}
+    metrics["demo_goals"] = np.asarray(demo_goals).tolist()
+    for g in range(num_goals):
+        gm = {"goal": np.asarray(goals[g]).tolist()}
+        base_rms = float(joint_rms(base.q[g], truth_q[g]))
+        gm["baseline"] = {
+            "cost": float(base.cost.total[g]),
+            "goal_error_mm": float(base.goal_error[g]) * 1e3,
+            "joint_rms_to_teacher_rad": base_rms,
+            "cartesian_rms_to_dmp_mm": float(base.cartesian_rms[g]) * 1e3,
+            "min_singular_value": float(base.min_sigma[g]),
+        }
+        hyb_rms = joint_rms(final.q[g], truth_q[g][None])
+        gm["hybrid"] = {
+            "initial_cost": _stats(initial.cost.total[g]),
+            "final_cost": _stats(final.cost.total[g]),
+            "final_cost_parts": {k: _stats(getattr(final.cost, k)[g]) for k in ("mismatch", "limits", "smoothness")},
+            "goal_error_mm": _stats(np.asarray(final.goal_error[g]) * 1e3),
+            "ik_goal_error_mm": _stats(np.asarray(final.ik_goal_error[g]) * 1e3),
+            "joint_rms_to_teacher_rad": _stats(hyb_rms),
+            "joint_rms_improvement_vs_baseline": float(1.0 - hyb_rms.mean() / base_rms),
+            "cartesian_rms_to_dmp_mm": _stats(np.asarray(final.cartesian_rms[g]) * 1e3),
+            "min_singular_value": float(np.min(final.min_sigma[g])),
+            "theta_norm": _stats(np.linalg.norm(np.asarray(theta[g]), axis=-1)),
+        }
+        initial_mean = float(np.mean(initial.cost.total[g]))
+        gm["hybrid"]["final_over_initial_cost"] = float(np.mean(final.cost.total[g]) / initial_mean)
+        for name, res in (("gradient", grad_res), ("cmaes", cma_res)):
+            if res:
+                fr = res[3]
+                gm[name] = {"final_cost": float(fr.cost.total[g]), "goal_error_mm": float(fr.goal_error[g]) * 1e3,
+                            "joint_rms_to_teacher_rad": float(joint_rms(fr.q[g], truth_q[g])),
+                            "cartesian_rms_to_dmp_mm": float(fr.cartesian_rms[g]) * 1e3}
+        metrics["goals"][f"goal{g}"] = gm
+    metrics["total_wall_s"] = time.perf_counter() - t_start
+    write_json_atomic(out / "metrics.json", metrics)
+    progress(f"[metrics] written {out / 'metrics.json'}")
+
+    if cfg["figures"]:
+        _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q, truth_x, cost_curve,
+                 theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res)
+        progress(f"[figures] written into {out}")
+    metrics["total_wall_s"] = time.perf_counter() - t_start
+    write_json_atomic(out / "metrics.json", metrics)
+    return metrics
+
+
+def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q, truth_x, cost_curve,
+             theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res):
+    time_axis = np.asarray(demos.time[0])
+    names = list(robot.joint_names)
+    joint_idx = tuple(names.index(n) for n in ("WaistYaw", "RShLat", "RElbj") if n in names) or (0, 1, 2)
+    num_updates = cost_curve.shape[-1]
+    pick = np.linspace(0, num_updates - 1, 6).astype(int)
+    evo_fn = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig), in_axes=(None, 0)))
+    for g in range(truth_q.shape[0]):
+        prob = jax.tree.map(lambda a: a[g], problems)
+        evo = evo_fn(prob, jnp.asarray(theta_hist[g, 0, pick]))
+        plots.trajectories_figure(
+            out / f"fig4_trajectories_goal{g}.png", time_axis, np.asarray(demos.cartesian), np.asarray(demos.joints),
+            np.asarray(final.ee[g, 0]), np.asarray(final.q[g, 0]), np.asarray(base.ee[g]), np.asarray(base.q[g]),
+            truth_x[g], truth_q[g], evolution_q=np.asarray(evo.q), evolution_x=np.asarray(evo.ee),
+            joint_idx=joint_idx, joint_names=names,
+            title=f"{cfg['task']['name']}: goal {np.round(np.asarray(prob.goal), 3).tolist()} (run 0)")
+    # Fig. 5: GMM over (s, f) with GMR, one Cartesian and one joint dimension
+    from jaxhybrid.pdmp import forcing_dataset
+
+    panels = []
+    for pd, data_pos, dim, label in ((model.cart, demos.cartesian, 2, "Cartesian z forcing"),
+                                     (model.joint, demos.joints, joint_idx[-1], f"joint {names[joint_idx[-1]]} forcing")):
+        data = np.asarray(forcing_dataset(pd.params, jnp.asarray(data_pos, jnp.float32)))
+        idx = [0, 1 + dim]
+        panels.append({
+            "data": data[:, idx], "means": np.asarray(pd.gmm.means)[:, idx],
+            "covs": np.asarray(pd.gmm.covariances)[:, idx][:, :, idx], "phase": np.asarray(pd.phase),
+            "gmr_mean": np.asarray(pd.forcing_mean)[:, dim], "gmr_std": np.sqrt(np.asarray(pd.forcing_cov)[:, dim, dim]),
+            "label": label})
+    plots.gmm_figure(out / "fig5_gmm_gmr.png", panels, title="GMM over (s, f) and GMR")
+    curves = {f"goal {g}": cost_curve[g] for g in range(cost_curve.shape[0])}
+    plots.cost_figure(out / "fig6_cost.png", curves, title="reward-weighted search: cost of the mean theta (mean +- std over runs)")
+    for g in range(cost_curve.shape[0]):
+        per_update = sconfig.num_rollouts + 1
+        comp = {"policy search (eq. 15)": (np.arange(1, num_updates + 1) * per_update, cost_curve[g])}
+        if grad_res:
+            comp["gradient (Adam)"] = (np.arange(1, num_updates + 1), np.asarray(grad_res[2].cost)[g][None])
+        if cma_res:
+            comp["CMA-ES (evosax)"] = (np.arange(1, num_updates + 1) * (int(cfg["cmaes"]["population"]) + 1),
+                                       np.asarray(cma_res[2].cost)[g][None])
+        plots.comparison_figure(out / f"fig_optimisers_goal{g}.png", comp, title=f"goal {g}: cost against evaluations")

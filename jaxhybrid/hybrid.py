@@ -1,0 +1,262 @@
+"""The hybrid problem and one rollout of Algorithm 1 (paper Sec. III, eq. 6-14).
+
+Work is split by what it depends on:
+
+* :func:`fit_model` (once per demonstration set): the Cartesian and the joint probabilistic DMPs
+  (GMM by EM + GMR at every phase), the affine responses of both DMPs to their start and goal, and
+  the regularised precisions of the joint-DMP steps (:func:`jaxhybrid.costs.step_precisions`).
+* :func:`make_problem` (once per Cartesian goal, pure): the adapted Cartesian DMP path ``xi``.
+* :func:`evaluate_rollout` / :func:`batch_cost` (per theta): the IK pass along ``xi`` (eq. 6) gives
+  ``g_q*(theta) = q_N``; the joint DMP towards it is one affine evaluation; the IK increments from the
+  joint DMP's own states (eq. 8, Algorithm 1 line 20) are a parallel ``vmap`` over steps; then the
+  cost of eq. 14. Only the IK pass is sequential.
+
+Shapes: N steps, D joints, P null-space parameters, H rollouts, B goals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhybrid import costs as _costs
+from jaxhybrid.dmp import AffineRollout, DMPParams, affine_rollout, apply_affine, make_dmp_params
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.gmm import EMConfig, EMInfo
+from jaxhybrid.ik import IKParams, ik_increment, ik_pass, ik_pass_batch, make_ik_params
+from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """Static settings of the hybrid problem (hashable, kept apart from traced arrays).
+
+    Attributes:
+        num_components: GMM states of both probabilistic DMPs (paper: 4).
+        em: EM settings.
+        ik_feedback: closed-loop IK pass (``xi_n - fk(q_{n-1})``); identical to eq. 6 when tracking is
+            exact, and what makes the executed goal error sub-millimetre.
+        cost_feedback: use the closed-loop increment in eq. 8 too (the paper: open loop, ``False``).
+    """
+
+    num_components: int = 4
+    em: EMConfig = field(default_factory=EMConfig)
+    ik_feedback: bool = True
+    cost_feedback: bool = False
+
+
+class HybridParams(NamedTuple):
+    """Traced hyper-parameters of the cost (a sweep over them can be one vmap)."""
+
+    gamma: jax.Array  # (3,) weights of J_e, J_l, J_s (eq. 14); paper (0.01, 0.1, 1)
+    d_floor: jax.Array  # () relative floor rho of the step covariances D_n (costs.step_precisions)
+    ik: IKParams
+
+
+def make_hybrid_params(gamma=(0.01, 0.1, 1.0), d_floor: float = 1e-2, **ik_kwargs) -> HybridParams:
+    """Validated cost hyper-parameters; ``ik_kwargs`` go to :func:`jaxhybrid.ik.make_ik_params`."""
+    g = np.asarray(gamma, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g < 0):
+        raise InvalidInputError("gamma", f"must be 3 finite non-negative weights, got {gamma}")
+    if not np.isfinite(d_floor) or d_floor <= 0:
+        raise InvalidInputError("d_floor", f"must be positive, got {d_floor}")
+    return HybridParams(jnp.asarray(g, jnp.float32), jnp.asarray(d_floor, jnp.float32), make_ik_params(**ik_kwargs))
+
+
+class HybridModel(NamedTuple):
+    """Everything learned from the demonstrations; independent of the goal and of theta."""
+
+    cart: ProbDMP  # Cartesian probabilistic DMP (C = 3 dims)
+    joint: ProbDMP  # joint probabilistic DMP (D dims)
+    cart_affine: AffineRollout  # Cartesian DMP positions, affine in (start, goal)
+    joint_affine: AffineRollout  # joint DMP positions, affine in (start, goal)
+    precisions: jax.Array  # (N, D, D) regularised inverse step covariances of the joint DMP
+    q_start: jax.Array  # (D,) start posture
+    x_start: jax.Array  # (3,) start hand position fk(q_start)
+    lower: jax.Array  # (D,) joint limits
+    upper: jax.Array  # (D,)
+
+
+class HybridProblem(NamedTuple):
+    """One Cartesian goal's theta-independent arrays."""
+
+    goal: jax.Array  # (3,)
+    path: jax.Array  # (N, 3) adapted Cartesian DMP (xi)
+
+
+class RolloutResult(NamedTuple):
+    """One rollout (leading axes added by vmap)."""
+
+    cost: _costs.CostParts
+    q: jax.Array  # (N, D) executed joint trajectory (the joint DMP towards g_q*)
+    ee: jax.Array  # (N, 3) its hand path
+    joint_goal: jax.Array  # (D,) g_q*(theta), the last state of the IK pass
+    goal_error: jax.Array  # () |fk(q_N) - goal| in m
+    ik_goal_error: jax.Array  # () |fk(g_q*) - goal| in m (the IK pass's own final error)
+    cartesian_rms: jax.Array  # () RMS distance between the hand path and xi, in m
+    min_sigma: jax.Array  # () smallest singular value met (IK pass and cost increments)
+
+
+def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
+              params: HybridParams | None = None, dmp_kwargs=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+    """Fit both probabilistic DMPs and precompute what no rollout changes (eager, validated).
+
+    Args:
+        demos: :class:`jaxhybrid.demos.Demonstrations` with ``cartesian`` (M, N, 3) and ``joints``
+            (M, N, D) sampled on common time stamps.
+        robot: the :class:`jaxhybrid.robot.Robot` (joint limits, default start posture).
+        kin: a kinematics backend of that robot (``robot.chain()`` or ``robot.mjx()``).
+        q_start: (D,) start posture; default ``robot.q_start``.
+        tau: DMP time constant in s (the paper: 7).
+        config, params: static settings and traced cost hyper-parameters.
+        dmp_kwargs: extra keyword arguments of :func:`jaxhybrid.dmp.make_dmp_params`.
+
+    Returns:
+        The model and the EM diagnostics of the Cartesian and the joint GMM.
+    """
+    params = params or make_hybrid_params()
+    cart = np.asarray(demos.cartesian, dtype=float)
+    joints = np.asarray(demos.joints, dtype=float)
+    if cart.ndim != 3 or cart.shape[-1] != 3:
+        raise InvalidInputError("demos.cartesian", f"expected (M, N, 3), got {cart.shape}")
+    if joints.ndim != 3 or joints.shape[:2] != cart.shape[:2]:
+        raise InvalidInputError("demos.joints", f"expected (M, N, D) with the same M and N as demos.cartesian {cart.shape[:2]}, got {joints.shape}")
+    if joints.shape[-1] != robot.num_dofs:
+        raise InvalidInputError("demos.joints", f"has {joints.shape[-1]} joints, the robot {robot.num_dofs}")
+    time = np.asarray(demos.time, dtype=float)
+    num_steps = cart.shape[1]
+    dt = float(np.median(np.diff(time, axis=-1)))
+    if not np.isfinite(tau) or tau <= 0:
+        raise InvalidInputError("tau", f"must be positive, got {tau}")
+    q0 = np.asarray(robot.q_start if q_start is None else q_start, dtype=float)
+    if q0.shape != (robot.num_dofs,) or not np.all(np.isfinite(q0)):
+        raise InvalidInputError("q_start", f"expected {robot.num_dofs} finite values, got {q0.shape}")
+    dmp_kwargs = dict(dmp_kwargs or {})
+    p_cart = make_dmp_params(3, tau=tau, dt=dt, **dmp_kwargs)
+    p_joint = make_dmp_params(robot.num_dofs, tau=tau, dt=dt, **dmp_kwargs)
+
+    fit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
+    cart_dmp, cart_info = fit(p_cart, jnp.asarray(cart, jnp.float32), num_components=config.num_components, em_config=config.em)
+    joint_dmp, joint_info = fit(p_joint, jnp.asarray(joints, jnp.float32), num_components=config.num_components, em_config=config.em)
+    for name, info in (("cartesian", cart_info), ("joint", joint_info)):
+        if not np.isfinite(float(info.log_likelihood)):
+            raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
+    precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, params.d_floor)
+    q0 = jnp.asarray(q0, jnp.float32)
+    model = HybridModel(
+        cart=cart_dmp,
+        joint=joint_dmp,
+        cart_affine=affine_rollout(p_cart, cart_dmp.forcing_mean),
+        joint_affine=affine_rollout(p_joint, joint_dmp.forcing_mean),
+        precisions=precisions,
+        q_start=q0,
+        x_start=kin.fk(q0),
+        lower=jnp.asarray(robot.lower, jnp.float32),
+        upper=jnp.asarray(robot.upper, jnp.float32),
+    )
+    return model, (cart_info, joint_info)
+
+
+def check_goals(goals, field_name: str = "goals") -> np.ndarray:
+    """Eager validation of Cartesian goals: (3,) or (B, 3), finite."""
+    g = np.asarray(goals, dtype=float)
+    if g.shape[-1:] != (3,) or g.ndim not in (1, 2):
+        raise InvalidInputError(field_name, f"expected (3,) or (B, 3), got shape {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise InvalidInputError(field_name, "contains NaN/inf")
+    return g
+
+
+def make_problem(model: HybridModel, goal: jax.Array) -> HybridProblem:
+    """The adapted Cartesian DMP towards ``goal`` (3,) from the start hand position (pure)."""
+    path = apply_affine(model.cart_affine, model.x_start, goal)
+    return HybridProblem(goal=goal, path=path)
+
+
+def _ik_pass_args(model: HybridModel):
+    return model.joint.phase, model.joint.params.dt
+
+
+def evaluate_rollout(kin, model: HybridModel, problem: HybridProblem, theta: jax.Array, nullspace,
+                     params: HybridParams, config: HybridConfig = HybridConfig()) -> RolloutResult:
+    """Algorithm 1, lines 7-24, for one theta (P,): IK pass, joint DMP, per-step mismatch, cost."""
+    phase, dt = _ik_pass_args(model)
+    ik = ik_pass(kin, model.q_start, problem.path, theta, nullspace, phase, dt, params.ik,
+                 feedback=config.ik_feedback, store_trajectory=False)
+    return _rollout_from_joint_goal(kin, model, problem, theta, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config)
+
+
+def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, ik_sigma, nullspace, params, config):
+    phase, dt = _ik_pass_args(model)
+    q = apply_affine(model.joint_affine, model.q_start, joint_goal)  # (N, D) joint DMP towards g_q*
+    q_prev = q[:-1]
+    if config.cost_feedback:
+        dxi = problem.path[1:] - jax.vmap(kin.fk)(q_prev)
+    else:
+        dxi = problem.path[1:] - problem.path[:-1]
+    null_vel = jax.vmap(nullspace.velocity, in_axes=(None, 0, 0))(theta, phase[1:], q_prev)
+    dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt, params.ik)
+    mismatch = _costs.mismatch_cost(q[1:] - q_prev, dq_ik, model.precisions[1:])
+    parts = _costs.hybrid_cost(
+        params.gamma, mismatch, _costs.joint_limit_cost(q, model.lower, model.upper), _costs.smoothness_cost(q)
+    )
+    ee = jax.vmap(kin.fk)(q)
+    return RolloutResult(
+        cost=parts,
+        q=q,
+        ee=ee,
+        joint_goal=joint_goal,
+        goal_error=jnp.linalg.norm(ee[-1] - problem.goal),
+        ik_goal_error=ik_error,
+        cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
+        min_sigma=jnp.minimum(ik_sigma, jnp.min(sigma)),
+    )
+
+
+def batch_cost(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Array, nullspace,
+               params: HybridParams, config: HybridConfig = HybridConfig()) -> jax.Array:
+    """Total costs (H,) of H thetas (H, P) in one call: the batched IK fast path + vmapped cost.
+
+    Non-finite costs (never expected; a guard) become ``+inf`` so the search gives them no weight.
+    """
+    phase, dt = _ik_pass_args(model)
+    ik = ik_pass_batch(kin, model.q_start, problem.path, thetas, nullspace, phase, dt, params.ik, feedback=config.ik_feedback)
+    res = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
+        kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config
+    )
+    total = res.cost.total
+    return jnp.where(jnp.isfinite(total), total, jnp.inf)
+
+
+class BaselineResult(NamedTuple):
+    """The Cartesian-only baseline: the IK pass with theta = 0 is the executed trajectory."""
+
+    q: jax.Array  # (N, D)
+    ee: jax.Array  # (N, 3)
+    goal_error: jax.Array  # ()
+    cartesian_rms: jax.Array  # ()
+    min_sigma: jax.Array  # ()
+    cost: _costs.CostParts  # the hybrid cost of theta = 0, for reference
+
+
+def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params: HybridParams,
+             config: HybridConfig = HybridConfig()) -> BaselineResult:
+    """Cartesian-only imitation: the same IK along the same adapted Cartesian DMP, with theta = 0."""
+    phase, dt = _ik_pass_args(model)
+    theta0 = jnp.zeros((nullspace.num_params,), model.q_start.dtype)
+    ik = ik_pass(kin, model.q_start, problem.path, theta0, nullspace, phase, dt, params.ik,
+                 feedback=config.ik_feedback, store_trajectory=True)
+    ee = jax.vmap(kin.fk)(ik.q)
+    hybrid_at_zero = evaluate_rollout(kin, model, problem, theta0, nullspace, params, config)
+    return BaselineResult(
+        q=ik.q,
+        ee=ee,
+        goal_error=jnp.linalg.norm(ee[-1] - problem.goal),
+        cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
+        min_sigma=ik.min_sigma,
+        cost=hybrid_at_zero.cost,
+    )
