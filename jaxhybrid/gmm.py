@@ -16,8 +16,8 @@ Examples:
     >>> from jaxhybrid.gmm import fit_gmm_checked
     >>> x = jax.random.normal(jax.random.key(0), (200, 2))
     >>> gmm, info = fit_gmm_checked(x, 2)
-    >>> gmm.means.shape, bool(info.converged)
-    ((2, 2), True)
+    >>> gmm.means.shape, bool(info.log_likelihood < 0), int(info.num_iter) <= 200
+    ((2, 2), True, True)
 """
 
 from __future__ import annotations

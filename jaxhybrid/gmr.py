@@ -26,7 +26,7 @@ Examples:
     >>> gmm = GMM(jnp.ones(1), jnp.zeros((1, 2)), jnp.array([[[1.0, 0.5], [0.5, 1.0]]]))
     >>> mean, cov = gmr(gmm, jnp.array([[2.0]]))
     >>> mean.tolist(), cov.tolist()
-    ([[1.0]], [[0.75]])
+    ([[1.0]], [[[0.75]]])
 """
 
 from __future__ import annotations

@@ -1,0 +1,56 @@
+"""Throughput of the whole optimisation: B goals x H rollouts x U updates in one call.
+
+    python experiments/benchmarks/bench_hybrid.py --goals 1 8 --updates 10 --out hybrid_cpu.json
+    python experiments/benchmarks/bench_hybrid.py --goals 1024 --updates 250      # the GPU figure
+
+Reports compile time separately, the median wall time of ``--repeats`` runs after warm-up, and
+rollout-steps per second = B * (H + 1) * U * N / wall (N = 700 IK steps per rollout; the cost's
+per-step increments are evaluated in parallel on top and are not counted).
+"""
+
+import argparse
+import json
+import time
+
+import jax
+import numpy as np
+
+from hybrid_setup import build, env_info, random_goals
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--goals", type=int, nargs="+", default=[1, 8])
+    ap.add_argument("--rollouts", type=int, default=32)
+    ap.add_argument("--updates", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    optimise, center, num_steps = build(args.rollouts, args.updates)
+    rows = []
+    for b in args.goals:
+        goals = random_goals(center, b)
+        keys = jax.random.split(jax.random.key(0), b)
+        t0 = time.perf_counter()
+        compiled = jax.jit(optimise).lower(keys, goals).compile()
+        compile_s = time.perf_counter() - t0
+        jax.block_until_ready(compiled(keys, goals))
+        walls = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(keys, goals))
+            walls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
+        steps = b * (args.rollouts + 1) * args.updates * num_steps
+        row = {"goals": b, "rollouts": args.rollouts, "updates": args.updates, "compile_s": compile_s,
+               "wall_s": wall, "rollout_steps_per_s": steps / wall, "ns_per_rollout_step": wall / steps * 1e9}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    result = {"env": env_info(), "rows": rows}
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""Shared set-up of the hybrid benchmarks: the paper's hand-shake model and a batched search."""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxhybrid import hybrid  # noqa: E402
+from jaxhybrid.experiment import DEFAULTS, make_nullspace, merge, setup, versions  # noqa: E402
+from jaxhybrid.search import SearchConfig, make_search_params, run_search  # noqa: E402
+
+
+def build(num_rollouts=32, num_updates=250):
+    cfg = merge(DEFAULTS, {})
+    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg)
+    nspace = make_nullspace(cfg["nullspace"], robot)
+    sparams = make_search_params(nspace.num_params, c=3.0, sigma_eps=1e-4)
+    sconfig = SearchConfig(num_rollouts, num_updates)
+
+    def optimise(keys, goals):
+        """Whole optimisation for a batch of goals (B,3) with keys (B,): final thetas (B, P)."""
+        def one(key, goal):
+            problem = hybrid.make_problem(model, goal)
+            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+            theta, trace = run_search(key, fn, jnp.zeros(nspace.num_params), sparams, sconfig)
+            return theta, trace.cost[-1]
+        return jax.vmap(one)(keys, goals)
+
+    num_steps = model.joint.phase.shape[0]
+    return optimise, np.asarray(cfg["task"]["demo_goal"]), num_steps
+
+
+def random_goals(center, num, seed=0, radius=0.05):
+    rng = np.random.default_rng(seed)
+    return jnp.asarray(center + rng.uniform(-radius, radius, (num, 3)), jnp.float32)
+
+
+def env_info():
+    info = versions()
+    info["dtype"] = "float32"
+    return info

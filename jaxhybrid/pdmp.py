@@ -1,0 +1,129 @@
+"""Probabilistic DMP: a GMM on the joint {phase, forcing} data of several demonstrations.
+
+Each demonstration's forcing term is extracted with :func:`jaxhybrid.dmp.extract_forcing` (its
+own goal: its last sample), the rows :math:`[s_n, f_n]` of all demonstrations are modelled by a
+GMM (paper eq. 2), and GMR (eq. 3-5) at every step's phase gives the forcing distribution
+:math:`\\mathcal{N}(\\hat f_n, \\hat\\Sigma^f_n)`. Through the Euler step of eq. 7 the acceleration at
+step n is then Gaussian (eq. 9):
+
+.. math::
+    \\mathbb{E}[\\ddot y_n] = (K^p (g - y_{n-1}) - \\tau K^v \\dot y_{n-1} + s_n \\hat f_n)/\\tau^2, \\quad
+    \\mathrm{Cov}[\\ddot y_n] = s_n^2 \\hat\\Sigma^f_n / \\tau^4.
+
+Examples:
+    >>> import jax.numpy as jnp
+    >>> from jaxhybrid.dmp import make_dmp_params
+    >>> from jaxhybrid.pdmp import fit_prob_dmp
+    >>> t = jnp.linspace(0.0, 1.0, 100)
+    >>> demos = jnp.stack([jnp.stack([t**2 * a, jnp.sin(3 * t) * a], -1) for a in (0.9, 1.0, 1.1)])
+    >>> pdmp, info = fit_prob_dmp(make_dmp_params(2, tau=1.0, dt=0.01), demos, num_components=3)
+    >>> pdmp.forcing_mean.shape, pdmp.forcing_cov.shape
+    ((100, 2), (100, 2, 2))
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxhybrid.dmp import DMPParams, extract_forcing, phase, rollout, DMPTrajectory
+from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, init_kbins
+from jaxhybrid.gmr import gmr
+
+Array = jax.Array
+
+
+class ProbDMP(NamedTuple):
+    """A fitted probabilistic DMP.
+
+    Attributes:
+        params: DMP parameters (D dimensions).
+        gmm: mixture on rows [s, f] (1 + D dimensions).
+        phase: (N,) phase at every step.
+        forcing_mean: (N, D) GMR mean of the forcing at every step's phase.
+        forcing_cov: (N, D, D) GMR covariance of the forcing at every step's phase.
+    """
+
+    params: DMPParams
+    gmm: GMM
+    phase: Array
+    forcing_mean: Array
+    forcing_cov: Array
+
+
+def forcing_dataset(params: DMPParams, positions: Array) -> Array:
+    """Rows [s_n, f_n] of all demonstrations.
+
+    Args:
+        params: DMP parameters (D dimensions).
+        positions: (M, N, D) M time-aligned demonstrations; each one's goal is its last sample.
+
+    Returns:
+        (M * N, 1 + D) data, demonstration-major.
+    """
+    num_demos, num_steps, dim = positions.shape
+    forcing = jax.vmap(lambda y: extract_forcing(params, y))(positions)  # (M, N, D)
+    s = jnp.broadcast_to(phase(params, num_steps)[None, :, None], (num_demos, num_steps, 1))
+    return jnp.concatenate([s, forcing], axis=-1).reshape(num_demos * num_steps, 1 + dim)
+
+
+def fit_prob_dmp(
+    params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-6
+) -> tuple[ProbDMP, EMInfo]:
+    """Fit a probabilistic DMP: k-bins init on the phase, EM, then GMR at every step.
+
+    Pure and jittable with ``num_components`` and ``em_config`` static:
+    ``jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))``.
+
+    Args:
+        params: DMP parameters (D dimensions).
+        positions: (M, N, D) time-aligned demonstrations (M * N >= num_components).
+        num_components: static number of Gaussians K.
+        em_config: static EM settings.
+        reg: () covariance regulariser.
+
+    Returns:
+        ``(pdmp, info)``: the :class:`ProbDMP` and the EM diagnostics.
+    """
+    data = forcing_dataset(params, positions)
+    gmm, info = fit_gmm(data, init_kbins(data, num_components, reg), em_config, reg)
+    s = phase(params, positions.shape[1])
+    mean, cov = gmr(gmm, s[:, None], (0,))
+    return ProbDMP(params, gmm, s, mean, cov), info
+
+
+def acceleration_moments(pdmp: ProbDMP, n, y_prev: Array, yd_prev: Array, goal: Array) -> tuple[Array, Array]:
+    """Mean and covariance of the step-n acceleration given the previous state (eq. 7, 9).
+
+    Args:
+        pdmp: fitted probabilistic DMP (D dimensions).
+        n: () step index in 1..N-1 (may be traced).
+        y_prev: (D,) position at step n-1.
+        yd_prev: (D,) velocity at step n-1.
+        goal: (D,) goal.
+
+    Returns:
+        ``(mean, cov)``: (D,) and (D, D).
+    """
+    p = pdmp.params
+    s = pdmp.phase[n]
+    mean = (p.kp * (goal - y_prev) - p.tau * p.kv * yd_prev + s * pdmp.forcing_mean[n]) / p.tau**2
+    cov = jnp.square(s) * pdmp.forcing_cov[n] / p.tau**4
+    return mean, cov
+
+
+def mean_rollout(pdmp: ProbDMP, y0: Array, goal: Array, yd0: Array | None = None) -> DMPTrajectory:
+    """Roll the DMP out with the GMR mean forcing (the most likely reproduction).
+
+    Args:
+        pdmp: fitted probabilistic DMP (D dimensions).
+        y0: (D,) start.
+        goal: (D,) goal.
+        yd0: (D,) start velocity, zero if ``None``.
+
+    Returns:
+        The :class:`~jaxhybrid.dmp.DMPTrajectory` of N steps.
+    """
+    return rollout(pdmp.params, y0, goal, pdmp.forcing_mean, yd0)
