@@ -41,6 +41,11 @@ def run_cmaes(
 
     Each generation evaluates the population and the mean in one batched call (B = population + 1).
     """
+    with jax.numpy_rank_promotion("allow"):  # evosax relies on implicit rank promotion
+        return _run(key, batch_cost_fn, theta0, sigma0, population_size, num_generations)
+
+
+def _run(key, batch_cost_fn, theta0, sigma0, population_size, num_generations):
     strategy = _cma_es()(population_size=population_size, solution=theta0)
     params = strategy.default_params.replace(std_init=sigma0)
     key, key_init = jax.random.split(key)

@@ -70,7 +70,7 @@ def step_precisions(forcing_cov: jax.Array, phase: jax.Array, tau, dt, rel_floor
     dim = cov.shape[-1]
     top = jnp.max(jnp.linalg.eigvalsh(cov)[..., -1])
     floor = rel_floor * jnp.maximum(top, jnp.finfo(cov.dtype).tiny)
-    reg = cov + floor * jnp.eye(dim, dtype=cov.dtype)
+    reg = cov + floor * jnp.eye(dim, dtype=cov.dtype)[None]
     chol = jnp.linalg.cholesky(reg)
     eye = jnp.broadcast_to(jnp.eye(dim, dtype=cov.dtype), reg.shape)
     inv_chol = jax.scipy.linalg.solve_triangular(chol, eye, lower=True)
@@ -96,7 +96,7 @@ def joint_limit_cost(q: jax.Array, lower: jax.Array, upper: jax.Array) -> jax.Ar
     finite = jnp.isfinite(lower) & jnp.isfinite(upper)
     mid = jnp.where(finite, 0.5 * (lower + upper), 0.0)
     span = jnp.where(finite, upper - lower, 1.0)
-    return jnp.sum(jnp.where(finite, ((q - mid) / span) ** 2, 0.0))
+    return jnp.sum(jnp.where(finite[None], ((q - mid[None]) / span[None]) ** 2, 0.0))
 
 
 def smoothness_cost(q: jax.Array) -> jax.Array:
