@@ -22,6 +22,7 @@ cost:
   d_floor: 0.01             # relative floor of the joint-DMP step covariance D (see costs.step_precisions)
   num_components: 4         # paper: 4-state GMMs
   cost_feedback: false      # eq. 8 as in the paper (open-loop increments)
+  exact_endpoint: true      # DMP attractors placed so the 7-s rollouts end at their goals (dmp.endpoint_goal)
 ik:
   feedback: true
 seed: 0

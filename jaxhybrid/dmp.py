@@ -20,10 +20,12 @@ Defaults of :func:`make_dmp_params` and why:
 * ``alpha = 4``: the phase reaches :math:`s = e^{-4} \\approx 0.018` at :math:`t = \\tau`, i.e. the
   forcing term has faded to ~2 % at the end of a demonstration when ``tau`` is set to its duration,
   while keeping :math:`1/s` (which scales the extracted forcing) below ~55.
-* ``kp = 100`` (so ``kv = 20``): in real time the spring has natural frequency
-  :math:`\\sqrt{K^p}/\\tau = 10/\\tau`, i.e. a time constant of a tenth of the movement duration, so
-  the system settles at the goal within the last ~30-40 % of the movement once the forcing fades.
-  With ``dt = tau / (N-1)`` and N >= 100 the Euler step is far inside its stability region.
+* ``kp = 400`` (so ``kv = 40``): in real time the spring has natural frequency
+  :math:`\sqrt{K^p}/\tau = 20/\tau`, a time constant of a twentieth of the movement. The
+  homogeneous response has then decayed to ~1e-7 of the start offset at ``t = tau`` (with
+  ``kp = 100`` it is still 6e-4, i.e. ~0.5 mm at the hand for a 1-rad joint move), so a rollout
+  towards a *new* goal has converged by its last step -- the executed joint trajectory must.
+  With ``dt = tau / (N-1)`` and N >= 100 the Euler step stays far inside its stability region.
 * ``kv = 2 sqrt(kp)``: critical damping of the tau-scaled system (damping ratio
   :math:`K^v / (2\\sqrt{K^p}) = 1`), no overshoot.
 
@@ -51,7 +53,7 @@ from jaxhybrid.errors import InvalidInputError
 Array = jax.Array
 
 DEFAULT_ALPHA = 4.0
-DEFAULT_KP = 100.0
+DEFAULT_KP = 400.0
 
 
 class DMPParams(NamedTuple):
@@ -169,16 +171,17 @@ def rollout(params: DMPParams, y0: Array, goal: Array, forcing: Array, yd0: Arra
     def step(carry, u):
         y, yd = carry
         acc = c_p * y + c_v * yd + u
-        yd_new = yd + acc * dt
         y_new = y + yd * dt + acc * (dt * dt)
-        return (y_new, yd_new), (y_new, yd_new, acc)
+        yd_new = yd + acc * dt
+        return (y_new, yd_new), (y_new, yd_new)
 
-    _, (pos, vel, acc) = lax.scan(step, (y0, yd0), drive, unroll=8)
-    return DMPTrajectory(
-        position=jnp.concatenate([y0[None], pos], axis=0),
-        velocity=jnp.concatenate([yd0[None], vel], axis=0),
-        acceleration=jnp.concatenate([jnp.zeros_like(y0)[None], acc], axis=0),
-    )
+    # Minimal carry and outputs, no unrolling: measured fastest on CPU (see bench_core.py). The
+    # accelerations are recomputed after the scan with the very same arithmetic.
+    _, (pos, vel) = lax.scan(step, (y0, yd0), drive)
+    pos = jnp.concatenate([y0[None], pos], axis=0)
+    vel = jnp.concatenate([yd0[None], vel], axis=0)
+    acc = c_p[None, :] * pos[:-1] + c_v[None, :] * vel[:-1] + drive
+    return DMPTrajectory(position=pos, velocity=vel, acceleration=jnp.concatenate([jnp.zeros_like(y0)[None], acc], axis=0))
 
 
 def extract_forcing(
@@ -318,3 +321,27 @@ def apply_affine(aff: AffineRollout, y0: Array, goal: Array, yd0: Array | None =
     for coef, value in terms:
         out = out + lift(coef) * lift(value[..., None, :])
     return out
+
+
+def endpoint_goal(aff: AffineRollout, y0: Array, goal: Array, yd0: Array | None = None) -> Array:
+    """Attractor that makes the finite-horizon rollout *end* exactly at ``goal``.
+
+    A DMP only converges to its attractor as ``s -> 0``; after a finite horizon a GMR forcing term
+    that does not vanish exactly at the end leaves a constant offset (measured on COMAN: ~2 mm at
+    the hand, ~8 mrad in a joint, the same for every goal). Because a rollout is affine in its goal,
+    the attractor that removes it is closed form: solve ``start_N y0 + goal_N g' + start_velocity_N
+    yd0 + offset_N = goal`` for ``g'``. For a forcing term that vanishes at the end (the exact
+    reproduction of a demo) ``g' = goal`` up to round-off.
+
+    Args:
+        aff: position coefficients (N, D) from :func:`affine_rollout`.
+        y0, goal: (..., D); yd0: (..., D) or ``None``.
+
+    Returns:
+        (..., D) the attractor to pass to :func:`apply_affine` / :func:`rollout`.
+    """
+    y0, goal = jnp.asarray(y0), jnp.asarray(goal)
+    rest = aff.offset[-1] + aff.start[-1] * y0
+    if yd0 is not None:
+        rest = rest + aff.start_velocity[-1] * jnp.asarray(yd0)
+    return (goal - rest) / aff.goal[-1]

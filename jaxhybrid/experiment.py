@@ -40,7 +40,8 @@ DEFAULTS = {
     "gradient": {"enabled": True, "learning_rate": 0.01, "num_steps": 250},
     "cmaes": {"enabled": True, "sigma0": 0.01, "population": 32},
     "nullspace": {"kind": "constant", "num_basis": 5, "gain": 1.0},
-    "cost": {"gamma": [0.01, 0.1, 1.0], "d_floor": 1e-2, "num_components": 4, "cost_feedback": False},
+    "cost": {"gamma": [0.01, 0.1, 1.0], "d_floor": 1e-2, "num_components": 4, "cost_feedback": False,
+             "exact_endpoint": True},
     "ik": {"feedback": True},
     "seed": 0,
     "figures": True,
@@ -108,11 +109,15 @@ def joint_rms(q, q_ref) -> np.ndarray:
     return np.sqrt(np.mean(np.sum((np.asarray(q) - np.asarray(q_ref)) ** 2, axis=-1), axis=-1))
 
 
-def setup(cfg: dict):
-    """Robot, kinematics, teacher, demos, hybrid model (everything before the optimisation)."""
+def make_robot(cfg: dict):
     if cfg["robot"]["name"] != "coman":
         raise InvalidInputError("robot.name", f"the paper's tasks are scripted for COMAN only, got {cfg['robot']['name']!r}")
-    robot = coman()
+    return coman()
+
+
+def setup(cfg: dict, robot=None):
+    """Robot, kinematics, teacher, demos, hybrid model (everything before the optimisation)."""
+    robot = robot or make_robot(cfg)
     kin = robot.chain()
     task = cfg["task"]
     teacher = coman_teacher(robot, task["name"], duration=float(task["tau"]), num_steps=int(task["num_steps"]))
@@ -122,7 +127,8 @@ def setup(cfg: dict):
     c = cfg["cost"]
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
     hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(),
-                                  ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]))
+                                  ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
+                                  exact_endpoint=bool(c["exact_endpoint"]))
     model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)
     return robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig
 
@@ -140,10 +146,13 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     if num_updates % sconfig.num_updates:
         raise InvalidInputError("optimizer.chunk", f"must divide optimizer.num_updates={num_updates}")
 
-    progress(f"[setup] task={cfg['task']['name']}  goals={np.asarray(goals).tolist()}  device={jax.devices()[0]}")
-    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg)
+    # validate every setting before any expensive work
+    robot = make_robot(cfg)
     nspace = make_nullspace(cfg["nullspace"], robot)
     sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
+    hybrid.make_hybrid_params(gamma=cfg["cost"]["gamma"], d_floor=float(cfg["cost"]["d_floor"]))
+    progress(f"[setup] task={cfg['task']['name']}  goals={np.asarray(goals).tolist()}  device={jax.devices()[0]}")
+    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg, robot)
     num_runs, num_goals = int(opt["num_runs"]), goals.shape[0]
     progress(f"[setup] demos {demos.joints.shape}, GMM log-lik cart {float(em_info[0].log_likelihood):.2f} "
              f"joint {float(em_info[1].log_likelihood):.2f}  ({time.perf_counter() - t_start:.1f} s)")
@@ -151,7 +160,7 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     truths = [teacher.demonstrate(np.asarray(g)) for g in np.asarray(goals)]
     truth_q = np.stack([tr[2] for tr in truths])
     truth_x = np.stack([tr[1] for tr in truths])
-    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0))(model, goals)
+    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
 
     # ---- baseline (theta = 0)
     base_fn = jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig))

@@ -112,8 +112,35 @@ def condition(gmm: GMM, x_in: Array, in_dims: tuple[int, ...]) -> GMRResult:
     return GMRResult(mean, covariance, h, comp_means, cond_cov)
 
 
+def _conditional_components(gmm: GMM, in_idx: np.ndarray, out_idx: np.ndarray):
+    """Query-independent parts of eq. 3-4: Cholesky of S_ii, regression matrices, conditional covariances."""
+    cov = gmm.covariances
+    s_ii = cov[:, in_idx][:, :, in_idx]
+    s_oi = cov[:, out_idx][:, :, in_idx]
+    s_oo = cov[:, out_idx][:, :, out_idx]
+    if len(in_idx) == 1:  # scalar input (the phase): closed form, no LAPACK calls
+        var = s_ii[:, 0, 0]
+        a_t = s_oi[:, :, 0][:, None, :] / var[:, None, None]
+        inv_chol = jax.lax.rsqrt(var)[:, None, None]
+        half_log_det = 0.5 * jnp.log(var)
+        cond_cov = s_oo - s_oi[:, :, 0][:, :, None] * a_t
+    else:
+        chol = jnp.linalg.cholesky(s_ii)  # (K, Di, Di)
+        a_t = cho_solve((chol, True), jnp.swapaxes(s_oi, -1, -2))  # (K, Di, Do) = (S_oi S_ii^{-1})^T
+        cond_cov = s_oo - jnp.einsum("koi,kip->kop", s_oi, a_t)
+        eye = jnp.broadcast_to(jnp.eye(len(in_idx), dtype=cov.dtype), chol.shape)
+        inv_chol = solve_triangular(chol, eye, lower=True)
+        half_log_det = jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
+    cond_cov = 0.5 * (cond_cov + jnp.swapaxes(cond_cov, -1, -2))
+    return a_t, cond_cov, inv_chol, half_log_det
+
+
 def gmr(gmm: GMM, x_in: Array, in_dims: tuple[int, ...] = (0,)) -> tuple[Array, Array]:
-    """Moment-matched GMR at many queries (``condition`` vmapped over the query axis).
+    """Moment-matched GMR at many queries; equal to :func:`condition` vmapped over queries.
+
+    Written batched over the query axis with the contractions over the tiny dimensions (Di, K) as
+    broadcasted products and sums, which XLA fuses; this is several times faster on CPU than
+    ``vmap(condition)`` (see ``experiments/benchmarks/bench_core.py``).
 
     Args:
         gmm: joint mixture with K components in D dimensions.
@@ -126,5 +153,18 @@ def gmr(gmm: GMM, x_in: Array, in_dims: tuple[int, ...] = (0,)) -> tuple[Array, 
     x_in = jnp.asarray(x_in)
     if x_in.ndim == 1:
         x_in = x_in[:, None]
-    res = jax.vmap(condition, in_axes=(None, 0, None))(gmm, x_in, tuple(in_dims))
-    return res.mean, res.covariance
+    in_idx, out_idx = _split_dims(gmm.means.shape[-1], tuple(in_dims))
+    a_t, cond_cov, inv_chol, half_log_det = _conditional_components(gmm, in_idx, out_idx)
+    mu_i, mu_o = gmm.means[:, in_idx], gmm.means[:, out_idx]
+    diff = x_in[:, None, :] - mu_i[None, :, :]  # (Q, K, Di)
+    z = jnp.sum(diff[:, :, None, :] * inv_chol[None], axis=-1)  # (Q, K, Di)
+    log_h = (jnp.log(gmm.weights) - half_log_det - 0.5 * len(in_idx) * math.log(2 * math.pi))[None, :] - 0.5 * jnp.sum(
+        z * z, axis=-1
+    )
+    h = jax.nn.softmax(log_h, axis=-1)  # (Q, K)
+    comp_means = mu_o[None] + jnp.sum(diff[:, :, :, None] * a_t[None], axis=2)  # (Q, K, Do)
+    mean = jnp.sum(h[:, :, None] * comp_means, axis=1)
+    dev = comp_means - mean[:, None, :]
+    hdev = h[:, :, None] * dev
+    cov = jnp.sum(h[:, :, None, None] * cond_cov[None] + hdev[:, :, :, None] * dev[:, :, None, :], axis=1)
+    return mean, cov

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxhybrid import costs as _costs
-from jaxhybrid.dmp import AffineRollout, DMPParams, affine_rollout, apply_affine, make_dmp_params
+from jaxhybrid.dmp import AffineRollout, affine_rollout, apply_affine, endpoint_goal, make_dmp_params
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig, EMInfo
 from jaxhybrid.ik import IKParams, ik_increment, ik_pass, ik_pass_batch, make_ik_params
@@ -41,12 +41,16 @@ class HybridConfig:
         ik_feedback: closed-loop IK pass (``xi_n - fk(q_{n-1})``); identical to eq. 6 when tracking is
             exact, and what makes the executed goal error sub-millimetre.
         cost_feedback: use the closed-loop increment in eq. 8 too (the paper: open loop, ``False``).
+        exact_endpoint: place both DMPs' attractors so that their 7-s rollouts *end* at the goal
+            (:func:`jaxhybrid.dmp.endpoint_goal`); ``False`` uses the goal itself as attractor
+            (the textbook DMP, which leaves a ~2 mm end offset with a 4-state GMR forcing).
     """
 
     num_components: int = 4
     em: EMConfig = field(default_factory=EMConfig)
     ik_feedback: bool = True
     cost_feedback: bool = False
+    exact_endpoint: bool = True
 
 
 class HybridParams(NamedTuple):
@@ -171,9 +175,14 @@ def check_goals(goals, field_name: str = "goals") -> np.ndarray:
     return g
 
 
-def make_problem(model: HybridModel, goal: jax.Array) -> HybridProblem:
+def _towards(aff: AffineRollout, start, goal, exact_endpoint: bool):
+    attractor = endpoint_goal(aff, start, goal) if exact_endpoint else goal
+    return apply_affine(aff, start, attractor)
+
+
+def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = HybridConfig()) -> HybridProblem:
     """The adapted Cartesian DMP towards ``goal`` (3,) from the start hand position (pure)."""
-    path = apply_affine(model.cart_affine, model.x_start, goal)
+    path = _towards(model.cart_affine, model.x_start, goal, config.exact_endpoint)
     return HybridProblem(goal=goal, path=path)
 
 
@@ -192,7 +201,7 @@ def evaluate_rollout(kin, model: HybridModel, problem: HybridProblem, theta: jax
 
 def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, ik_sigma, nullspace, params, config):
     phase, dt = _ik_pass_args(model)
-    q = apply_affine(model.joint_affine, model.q_start, joint_goal)  # (N, D) joint DMP towards g_q*
+    q = _towards(model.joint_affine, model.q_start, joint_goal, config.exact_endpoint)  # (N, D) joint DMP towards g_q*
     q_prev = q[:-1]
     if config.cost_feedback:
         dxi = problem.path[1:] - jax.vmap(kin.fk)(q_prev)

@@ -32,7 +32,6 @@ from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.kinematics import ChainKinematics, fk_jacobian_lists
 
 _TINY = 1e-30
-_ACOS_MARGIN = 1e-6
 
 
 class IKParams(NamedTuple):
@@ -99,8 +98,9 @@ def _sym3_min_eig(a00, a01, a02, a11, a12, a22):
     p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)
     p = jnp.sqrt(jnp.maximum(p2 / 6.0, _TINY))
     det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = jnp.clip(det_b / (2.0 * p * p * p), -1.0 + _ACOS_MARGIN, 1.0 - _ACOS_MARGIN)
-    phi = jnp.arccos(r) / 3.0
+    r = jnp.clip(det_b / (2.0 * p * p * p), -1.0, 1.0)
+    # arccos(r) as atan2: exact at r = +-1 (repeated eigenvalues) and with finite gradients there
+    phi = jnp.arctan2(jnp.sqrt(jnp.maximum(1.0 - r * r, _TINY)), r) / 3.0
     return q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
 
 
@@ -134,7 +134,7 @@ def _dls_step(j0, j1, j2, r, v, dt, params: IKParams):
     y0 = (c00 * w[0] + c01 * w[1] + c02 * w[2]) * inv_det
     y1 = (c01 * w[0] + c11 * w[1] + c12 * w[2]) * inv_det
     y2 = (c02 * w[0] + c12 * w[1] + c22 * w[2]) * inv_det
-    return vdt + j0 * y0 + j1 * y1 + j2 * y2, sigma
+    return vdt + j0 * y0[None] + j1 * y1[None] + j2 * y2[None], sigma
 
 
 # ---------------------------------------------------------------- public single-example maths

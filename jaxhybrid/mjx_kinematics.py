@@ -85,8 +85,9 @@ class MjxKinematics:
         d = self._data(q)
         pos = self._pos(d)
         if self.jacobian_method == "mjx":
-            d = mjx.com_pos(self.model, d)
-            jacp, _ = mjx.jac(self.model, d, pos, self.ee_body)
+            with jax.numpy_rank_promotion("allow"):  # mjx.jac relies on implicit rank promotion
+                d = mjx.com_pos(self.model, d)
+                jacp, _ = mjx.jac(self.model, d, pos, self.ee_body)
             return pos, jacp[jnp.array(self.dof_adr)].T
         ids = jnp.array(self.joint_ids)
         axes, anchors = d.xaxis[ids], d.xanchor[ids]

@@ -74,6 +74,10 @@ def fit_prob_dmp(
 ) -> tuple[ProbDMP, EMInfo]:
     """Fit a probabilistic DMP: k-bins init on the phase, EM, then GMR at every step.
 
+    EM runs on per-dimension standardised data (so ``reg`` is relative to each dimension's
+    variance) and the mixture is returned in the original units; ``info.log_likelihood`` is that of
+    the standardised data.
+
     Pure and jittable with ``num_components`` and ``em_config`` static:
     ``jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))``.
 
@@ -88,7 +92,20 @@ def fit_prob_dmp(
         ``(pdmp, info)``: the :class:`ProbDMP` and the EM diagnostics.
     """
     data = forcing_dataset(params, positions)
-    gmm, info = fit_gmm(data, init_kbins(data, num_components, reg), em_config, reg)
+    # EM runs on standardised data: forcing terms of different joints differ by orders of magnitude
+    # (up to 1e4 near the end of a movement, where 1/s is large), which breaks float32 Cholesky
+    # factorisations; standardising makes the fit scale-invariant and ``reg`` relative to each
+    # dimension's variance. The GMM is mapped back to the original units afterwards.
+    centre = jnp.mean(data, axis=0)
+    scale = jnp.std(data, axis=0)
+    scale = jnp.where(scale > 1e-8 * jnp.max(scale), scale, 1.0)
+    z = (data - centre[None]) / scale[None]
+    gmm_z, info = fit_gmm(z, init_kbins(z, num_components, reg), em_config, reg)
+    gmm = GMM(
+        weights=gmm_z.weights,
+        means=gmm_z.means * scale[None] + centre[None],
+        covariances=gmm_z.covariances * (scale[:, None] * scale[None, :])[None],
+    )
     s = phase(params, positions.shape[1])
     mean, cov = gmr(gmm, s[:, None], (0,))
     return ProbDMP(params, gmm, s, mean, cov), info

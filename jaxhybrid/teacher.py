@@ -12,8 +12,8 @@ How the teacher moves towards a Cartesian goal ``g`` (all host-side NumPy + MuJo
    this style, which is what makes the hybrid experiment informative (measured in the tests).
 2. ``handshake``: a minimum-jerk reach ``q_start -> q_g`` over the first ``reach_fraction`` of the
    movement (the torso lags the arm a little), then a waving motion carried mainly by the elbow
-   (``waves`` cycles under a ``sin`` envelope, a small shoulder-yaw co-motion), ending at rest at
-   ``q_g``.
+   (``waves`` cycles under a ``sin`` envelope, a small shoulder-yaw co-motion) until ``wave_end``,
+   then the hand holds still at ``q_g`` (the hand-shake position) to the end.
 3. ``striking``: a wind-up away from the target, then a fast minimum-jerk swing through the target
    that ends, at rest, at ``q_g`` (the goal is the end of the swing).
 
@@ -83,8 +83,9 @@ class Teacher:
     style: Mapping[str, float] = field(default_factory=lambda: dict(COMAN_HANDSHAKE_STYLE))
     duration: float = 7.0
     num_steps: int = 700
-    reach_fraction: float = 0.6
-    waves: int = 2
+    reach_fraction: float = 0.45
+    wave_end: float = 0.8  # then the hand holds the hand-shake position (the DMP settles)
+    waves: int = 1
     wave_amplitude: float = 0.35  # rad, elbow
     windup_fraction: float = 0.45
 
@@ -110,16 +111,18 @@ class Teacher:
         q = np.array(self.q_start, dtype=float)
         q_style = self.style_posture()
         margin = 1e-3
-        for _ in range(iters):
-            pos, jac = self.fk_jac(q)
-            err = goal - pos
-            jjt = jac @ jac.T + 1e-4 * np.eye(3)
-            pinv = jac.T @ np.linalg.inv(jjt)
-            step = pinv @ (0.5 * err)
-            pull = 0.2 * (q_style - q)
-            step += pull - pinv @ (jac @ pull)
-            q = np.clip(q + step, self.lower + margin, self.upper - margin)
-            if np.linalg.norm(err) < tol and np.linalg.norm(pull) < 1e-4:
+        # first with the pull towards the style, then (if a limit blocks the goal) without it
+        for pull_gain in (0.2, 0.0):
+            for _ in range(iters):
+                pos, jac = self.fk_jac(q)
+                err = goal - pos
+                pinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-4 * np.eye(3))
+                pull = pull_gain * (q_style - q)
+                step = pinv @ (0.5 * err) + pull - pinv @ (jac @ pull)
+                q = np.clip(q + step, self.lower + margin, self.upper - margin)
+                if np.linalg.norm(err) < tol and np.linalg.norm(pull) < 1e-4:
+                    break
+            if np.linalg.norm(goal - self.fk_jac(q)[0]) < 1e-4:
                 break
         err = float(np.linalg.norm(goal - self.fk_jac(q)[0]))
         return q, err
@@ -138,7 +141,7 @@ class Teacher:
             lag = np.array([0.15 if n.startswith("Waist") else 0.0 for n in names])  # torso lags the arm
             prog = minimum_jerk((u - lag * t_reach) / (t_reach * (1.0 - lag) + 1e-12))
             q = self.q_start + prog * dq
-            w = np.clip((u - t_reach) / (1.0 - t_reach), 0.0, 1.0)
+            w = np.clip((u - t_reach) / (self.wave_end - t_reach), 0.0, 1.0)
             wave = np.sin(2 * np.pi * self.waves * w) * np.sin(np.pi * w)
             amp = np.zeros(len(names))
             for name, share in (("RElbj", 1.0), ("RShYaw", 0.25), ("RForearmPlate", 0.15)):
@@ -150,7 +153,7 @@ class Teacher:
             q_back = self.q_start - 0.6 * amplitude_scale * dq
             q_back = np.clip(q_back, self.lower + 1e-3, self.upper - 1e-3)
             wind = minimum_jerk(u / t_wind)
-            swing = minimum_jerk((u - t_wind) / 0.3)
+            swing = minimum_jerk((u - t_wind) / 0.25)  # fast swing, then a still follow-through
             q = self.q_start + wind * (q_back - self.q_start) + swing * (q_goal - q_back)
         return np.clip(q, self.lower, self.upper)
 

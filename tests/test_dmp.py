@@ -10,6 +10,9 @@ from jaxhybrid.dmp import (
 )
 from jaxhybrid.errors import InvalidInputError
 
+rollout_jit = jax.jit(rollout)
+apply_affine_jit = jax.jit(apply_affine)
+
 
 def _numpy_rollout(tau, alpha, kp, kv, dt, y0, g, f, yd0=None):
     n = f.shape[0]
@@ -111,18 +114,18 @@ def test_affine_equals_scan_for_random_goals():
         p = make_dmp_params(3, tau=1.0, kp=[60.0, 100.0, 150.0], dt=1.0 / 199)
         rng = np.random.default_rng(1)
         f = jnp.asarray(rng.normal(size=(200, 3)) * 30)
-        aff_traj = affine_trajectory(p, f)
-        aff = affine_rollout(p, f)
+        aff_traj = jax.jit(affine_trajectory)(p, f)
+        aff = jax.jit(affine_rollout)(p, f)
         y0, yd0 = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.normal(size=3))
         goals = jnp.asarray(rng.normal(size=(5, 3)))
         batch = apply_affine(aff, y0, goals, yd0)
         assert batch.shape == (5, 200, 3)
         for b in range(5):
-            ref = rollout(p, y0, goals[b], f, yd0)
+            ref = rollout_jit(p, y0, goals[b], f, yd0)
             np.testing.assert_allclose(np.asarray(batch[b]), np.asarray(ref.position), atol=1e-10)
-            np.testing.assert_allclose(np.asarray(apply_affine(aff_traj.velocity, y0, goals[b], yd0)), np.asarray(ref.velocity), atol=1e-9)
-            np.testing.assert_allclose(np.asarray(apply_affine(aff_traj.acceleration, y0, goals[b], yd0)), np.asarray(ref.acceleration), atol=1e-8)
-        ref0 = rollout(p, y0, goals[0], f)
+            np.testing.assert_allclose(np.asarray(apply_affine_jit(aff_traj.velocity, y0, goals[b], yd0)), np.asarray(ref.velocity), atol=1e-9)
+            np.testing.assert_allclose(np.asarray(apply_affine_jit(aff_traj.acceleration, y0, goals[b], yd0)), np.asarray(ref.acceleration), atol=1e-8)
+        ref0 = rollout_jit(p, y0, goals[0], f)
         np.testing.assert_allclose(np.asarray(apply_affine(aff, y0, goals[0])), np.asarray(ref0.position), atol=1e-10)
 
 
@@ -132,4 +135,4 @@ def test_rollout_vmap_over_goals():
     goals = jnp.asarray(np.random.default_rng(0).normal(size=(4, 2)), jnp.float32)
     batched = jax.vmap(lambda g: rollout(p, jnp.zeros(2), g, f).position)(goals)
     for b in range(4):
-        np.testing.assert_allclose(np.asarray(batched[b]), np.asarray(rollout(p, jnp.zeros(2), goals[b], f).position), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(batched[b]), np.asarray(rollout_jit(p, jnp.zeros(2), goals[b], f).position), atol=1e-6)

@@ -30,9 +30,10 @@ def _data(seed=0, n_per=150, dim=3):
 
 def _sklearn_fit(x, init, max_iter, tol, reg):
     prec = np.linalg.inv(np.asarray(init.covariances, np.float64))
+    w = np.asarray(init.weights, np.float64)
     gm = GaussianMixture(
         len(init.weights), covariance_type="full", tol=tol, max_iter=max_iter, reg_covar=reg,
-        weights_init=np.asarray(init.weights, np.float64), means_init=np.asarray(init.means, np.float64),
+        weights_init=w / w.sum(), means_init=np.asarray(init.means, np.float64),
         precisions_init=0.5 * (prec + np.swapaxes(prec, -1, -2)), init_params="random_from_data",
     )
     with warnings.catch_warnings():

@@ -37,7 +37,7 @@ def _numpy_gmr(gmm, x_in, in_dims):
 def test_condition_matches_numpy_loop():
     gmm = _random_gmm(0)
     for in_dims, x_in in [((0,), np.array([0.3])), ((1, 3), np.array([-0.5, 1.0])), ((2,), np.array([2.5]))]:
-        res = condition(GMM(*(jnp.asarray(a, jnp.float32) for a in gmm)), jnp.asarray(x_in, jnp.float32), in_dims)
+        res = jax.jit(condition, static_argnums=2)(GMM(*(jnp.asarray(a, jnp.float32) for a in gmm)), jnp.asarray(x_in, jnp.float32), in_dims)
         mean, cov, h, cm, cc = _numpy_gmr(gmm, x_in, in_dims)
         np.testing.assert_allclose(np.asarray(res.mean), mean, rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose(np.asarray(res.covariance), cov, rtol=1e-4, atol=1e-4)
@@ -75,3 +75,12 @@ def test_far_query_is_finite():
     res = condition(gmm, jnp.asarray([1e4], jnp.float32), (0,))
     for leaf in res:
         assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def test_gmr_equals_vmapped_condition():
+    gj = GMM(*(jnp.asarray(a, jnp.float32) for a in _random_gmm(4, k=4, d=5)))
+    q = jnp.asarray(np.random.default_rng(0).normal(size=(9, 2)), jnp.float32)
+    means, covs = jax.jit(gmr, static_argnums=2)(gj, q, (1, 3))
+    res = jax.vmap(condition, in_axes=(None, 0, None))(gj, q, (1, 3))
+    np.testing.assert_allclose(np.asarray(means), np.asarray(res.mean), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(covs), np.asarray(res.covariance), rtol=1e-5, atol=1e-5)

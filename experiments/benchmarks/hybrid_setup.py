@@ -24,7 +24,7 @@ def build(num_rollouts=32, num_updates=250):
     def optimise(keys, goals):
         """Whole optimisation for a batch of goals (B,3) with keys (B,): final thetas (B, P)."""
         def one(key, goal):
-            problem = hybrid.make_problem(model, goal)
+            problem = hybrid.make_problem(model, goal, hconfig)
             fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
             theta, trace = run_search(key, fn, jnp.zeros(nspace.num_params), sparams, sconfig)
             return theta, trace.cost[-1]

@@ -1,0 +1,59 @@
+"""The main command end to end at a tiny size: hydra composition, figures, metrics.json."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.experiment import DEFAULTS, merge, run_experiment
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = {
+    "task": {"num_steps": 120},
+    "optimizer": {"num_runs": 2, "num_updates": 6, "num_rollouts": 4, "chunk": 3},
+    "gradient": {"num_steps": 6},
+    "cmaes": {"population": 4},
+}
+
+
+def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
+    lines = []
+    metrics = run_experiment(TINY, tmp_path, progress=lines.append)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["goals"].keys() == metrics["goals"].keys() == {"goal0", "goal1"}
+    for g in saved["goals"].values():
+        for method in ("hybrid", "baseline", "gradient", "cmaes"):
+            assert method in g
+        assert np.isfinite(g["hybrid"]["final_cost"]["mean"])
+        assert g["baseline"]["goal_error_mm"] < 1.0
+    assert saved["versions"]["jax"]
+    for name in ("fig4_trajectories_goal0.png", "fig5_gmm_gmr.png", "fig6_cost.png", "fig_optimisers_goal1.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert any("[search]" in s for s in lines)
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_hydra_configs_compose_to_the_defaults():
+    hydra = pytest.importorskip("hydra")
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("config"), resolve=True)
+        striking = OmegaConf.to_container(compose("config", overrides=["task=striking", "optimizer=pibb"]), resolve=True)
+    cfg.pop("hydra", None)
+    merged = merge(DEFAULTS, cfg)  # every key of the config is known to the experiment
+    assert merged["optimizer"]["c"] == 3.0 and merged["optimizer"]["sigma_eps"] == 1e-4
+    assert merged["optimizer"]["num_updates"] == 250 and merged["optimizer"]["num_runs"] == 5
+    assert merged["cost"]["gamma"] == [0.01, 0.1, 1.0] and merged["task"]["tau"] == 7.0
+    assert striking["task"]["name"] == "striking" and striking["optimizer"]["weighting"] == "pibb"
+
+
+@pytest.mark.parametrize("override,field", [({"optimizer": {"c": 0.0}}, "c"), ({"optimizer": {"num_rollouts": 0}}, "num_rollouts"),
+                                            ({"task": {"goals": [[0.1, 0.2]]}}, "task.goals"), ({"nope": 1}, "config.nope"),
+                                            ({"optimizer": {"sigma_eps": -1.0}}, "sigma_eps")])
+def test_bad_settings_fail_before_any_work(tmp_path, override, field):
+    with pytest.raises(InvalidInputError, match=field):
+        run_experiment(merge(TINY, override) if "nope" not in override else override, tmp_path, progress=lambda s: None)

@@ -1,0 +1,152 @@
+"""The hybrid problem (Algorithm 1): rollout cost vs an independent NumPy/MuJoCo-C reference,
+batching, bad input, and a short optimisation on COMAN."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxhybrid import costs, hybrid, nullspace
+from jaxhybrid.demos import make_demonstrations
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.robot import coman
+from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.teacher import coman_teacher
+
+NUM_STEPS = 200
+GOAL = np.array([0.3, -0.2, 0.18])
+
+
+@pytest.fixture(scope="module")
+def setup():
+    robot = coman()
+    kin = robot.chain()
+    teacher = coman_teacher(robot, num_steps=NUM_STEPS)
+    t, x, q, _ = teacher.demonstrations([0.25, -0.2, 0.15])
+    demos = make_demonstrations(list(t), list(x), list(q))
+    params = hybrid.make_hybrid_params()
+    model, info = hybrid.fit_model(demos, robot, kin, params=params)
+    ns = nullspace.ConstantVelocity(robot.num_dofs)
+    problem = hybrid.make_problem(model, jnp.asarray(GOAL, jnp.float32))
+    return robot, kin, teacher, demos, params, model, ns, problem
+
+
+def _numpy_cost(robot, model, problem, theta, params):
+    """Eq. 8-14 with MuJoCo C Jacobians and a NumPy pseudo-inverse, step by step."""
+    q = np.asarray(hybrid.evaluate_rollout(robot.chain(), model, problem, jnp.asarray(theta), nullspace.ConstantVelocity(robot.num_dofs), params).q, float)
+    xi = np.asarray(problem.path, float)
+    dt = float(model.joint.params.dt)
+    prec = np.asarray(model.precisions, float)
+    je = 0.0
+    for n in range(1, q.shape[0]):
+        _, jac = robot.reference_fk_and_jacobian(q[n - 1])
+        pinv = np.linalg.pinv(jac)
+        dq_ik = pinv @ (xi[n] - xi[n - 1]) + (np.eye(robot.num_dofs) - pinv @ jac) @ theta * dt
+        e = (q[n] - q[n - 1]) - dq_ik
+        je += e @ prec[n] @ e
+    mid, span = (robot.lower + robot.upper) / 2, robot.upper - robot.lower
+    jl = np.sum(((q - mid) / span) ** 2)
+    js = np.sum(np.diff(q, axis=0) ** 2)
+    g = np.asarray(params.gamma, float)
+    return g[0] * je + g[1] * jl + g[2] * js, (je, jl, js), q
+
+
+def test_rollout_cost_matches_numpy_mujoco_reference(setup):
+    robot, kin, _, _, params, model, ns, problem = setup
+    theta = np.linspace(-0.02, 0.03, robot.num_dofs)
+    res = hybrid.evaluate_rollout(kin, model, problem, jnp.asarray(theta, jnp.float32), ns, params)
+    total, (je, jl, js), q = _numpy_cost(robot, model, problem, theta, params)
+    np.testing.assert_allclose(float(res.cost.mismatch), je, rtol=2e-2)
+    np.testing.assert_allclose(float(res.cost.limits), jl, rtol=1e-4)
+    np.testing.assert_allclose(float(res.cost.smoothness), js, rtol=1e-3)
+    np.testing.assert_allclose(float(res.cost.total), total, rtol=2e-2)
+    # the executed hand path is MuJoCo's FK of the joint trajectory
+    ee = np.stack([robot.reference_fk_and_jacobian(qi)[0] for qi in q])
+    np.testing.assert_allclose(np.asarray(res.ee), ee, atol=5e-4)
+
+
+def test_jit_vmap_and_batch_cost_agree(setup):
+    _, kin, _, _, params, model, ns, problem = setup
+    thetas = jax.random.normal(jax.random.key(0), (5, ns.num_params)) * 0.02
+    single = jnp.stack([hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total for th in thetas])
+    jitted = jax.jit(jax.vmap(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(thetas)
+    batch = jax.jit(lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params))(thetas)
+    np.testing.assert_allclose(jitted, single, rtol=1e-4)
+    np.testing.assert_allclose(batch, single, rtol=1e-3)
+
+
+def test_cost_is_finite_where_the_phase_vanishes(setup):
+    _, kin, _, _, params, model, ns, problem = setup
+    assert float(model.joint.phase[-1]) < 0.2
+    res = hybrid.evaluate_rollout(kin, model, problem, jnp.full(ns.num_params, 0.05), ns, params)
+    assert all(np.isfinite(float(v)) for v in res.cost)
+    assert np.all(np.isfinite(np.asarray(model.precisions)))
+
+
+def test_many_goals_in_one_call_equal_the_loop(setup):
+    _, kin, _, _, params, model, ns, _ = setup
+    goals = jnp.asarray(GOAL + np.array([[0.0, 0, 0], [0.02, 0.01, -0.01], [-0.02, 0.0, 0.02]]), jnp.float32)
+    theta = jnp.full(ns.num_params, 0.01)
+    f = lambda g: hybrid.evaluate_rollout(kin, model, hybrid.make_problem(model, g), theta, ns, params).cost.total  # noqa: E731
+    np.testing.assert_allclose(jax.jit(jax.vmap(f))(goals), jnp.stack([f(g) for g in goals]), rtol=1e-4)
+
+
+def test_gradient_matches_finite_differences(setup):
+    _, kin, _, _, params, model, ns, problem = setup
+    f = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)
+    theta = jnp.full(ns.num_params, 0.02)
+    grad = np.asarray(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)(theta))
+    assert np.all(np.isfinite(grad))
+    direction = np.asarray(jax.random.normal(jax.random.key(1), theta.shape))
+    direction /= np.linalg.norm(direction)
+    h = 2e-3
+    fd = (float(f(theta + h * direction)) - float(f(theta - h * direction))) / (2 * h)
+    np.testing.assert_allclose(grad @ direction, fd, rtol=5e-2, atol=1e-3 * abs(float(f(theta))))
+
+
+def test_baseline_reaches_goal_and_search_lowers_cost(setup):
+    _, kin, _, _, params, model, ns, problem = setup
+    base = hybrid.baseline(kin, model, problem, ns, params)
+    assert float(base.goal_error) < 1e-3
+    sparams = make_search_params(ns.num_params)
+    fn = lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params)  # noqa: E731
+    theta, trace = jax.jit(lambda k: run_search(k, fn, jnp.zeros(ns.num_params), sparams, SearchConfig(16, 40)))(jax.random.key(0))
+    assert float(trace.cost[-1]) < float(trace.cost[0])
+    res = hybrid.evaluate_rollout(kin, model, problem, theta, ns, params)
+    assert float(res.ik_goal_error) < 1e-3
+
+
+def test_unreachable_goal_runs_and_is_reported(setup):
+    _, kin, _, _, params, model, ns, _ = setup
+    far = hybrid.make_problem(model, jnp.array([1.5, -0.2, 0.2]))
+    res = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, far, th, ns, params))(jnp.zeros(ns.num_params))
+    assert np.isfinite(float(res.cost.total))
+    assert float(res.ik_goal_error) > 0.5
+    assert np.isfinite(float(res.min_sigma))
+
+
+def test_bad_input_names_the_field(setup):
+    robot, kin, _, demos, params, _, _, _ = setup
+    with pytest.raises(InvalidInputError, match="goals"):
+        hybrid.check_goals([0.1, 0.2])
+    with pytest.raises(InvalidInputError, match="goals"):
+        hybrid.check_goals([0.1, np.nan, 0.2])
+    with pytest.raises(InvalidInputError, match="gamma"):
+        hybrid.make_hybrid_params(gamma=(0.01, -0.1, 1.0))
+    with pytest.raises(InvalidInputError, match="tau"):
+        hybrid.fit_model(demos, robot, kin, tau=0.0)
+    with pytest.raises(InvalidInputError, match="q_start"):
+        hybrid.fit_model(demos, robot, kin, q_start=np.zeros(3))
+    short = demos._replace(joints=demos.joints[:, :-1])
+    with pytest.raises(InvalidInputError, match="demos.joints"):
+        hybrid.fit_model(short, robot, kin)
+    fewer = demos._replace(joints=demos.joints[:2])
+    with pytest.raises(InvalidInputError, match="demos.joints"):
+        hybrid.fit_model(fewer, robot, kin)
+
+
+def test_step_precisions_are_the_documented_regularisation(setup):
+    _, _, _, _, params, model, _, _ = setup
+    pd = model.joint
+    want = costs.step_precisions(pd.forcing_cov, pd.phase, pd.params.tau, pd.params.dt, params.d_floor)
+    np.testing.assert_allclose(model.precisions, want, rtol=1e-5)

@@ -1,0 +1,144 @@
+"""Both kinematics backends against MuJoCo C (mj_kinematics + mj_jacSite/mj_jacBody) and finite differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.robot import coman, load_robot, planar_arm
+
+# Offsets, quaternions, a slide, a joint anchor, a ref (qpos0 != 0), a held joint and a body ee.
+ODD_XML = """
+<mujoco model="odd">
+  <worldbody>
+    <body name="b0" pos="0.1 0.2 0.3" quat="0.9 0.1 0.3 0.2">
+      <joint name="h0" axis="0.3 0.4 0.5" pos="0.05 0 0.02" range="-2 2" ref="0.3"/>
+      <geom size="0.05"/>
+      <body name="b1" pos="0.3 0 0" euler="0.4 0.1 -0.2">
+        <joint name="s1" type="slide" axis="1 1 0" range="-0.2 0.2" ref="0.05"/>
+        <joint name="h1" axis="0 1 0"/>
+        <geom size="0.05"/>
+        <body name="b2" pos="0 0.3 0.1" quat="0 1 0 0">
+          <joint name="held" axis="1 0 0"/>
+          <geom size="0.05"/>
+          <body name="b3" pos="0.2 0 0">
+            <joint name="h3" axis="0 0 -1" range="-1 1"/>
+            <geom size="0.05"/>
+            <site name="tip" pos="0.1 -0.05 0.2" quat="0.7 0 0.7 0"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _robots(shared=None):
+    robots = {"coman": coman(), "planar4": planar_arm(4),
+              "odd_site": load_robot(ODD_XML, ee="tip", joints=["h0", "s1", "h1", "h3"], held={"held": 0.7}),
+              "odd_body": load_robot(ODD_XML, ee="b3", joints=["h0", "s1", "h1", "h3"], held={"held": -0.4})}
+    if shared is not None:
+        robots["panda"] = load_robot(shared / "menagerie-panda-kinematic" / "panda_nohand_kinematic.xml", ee="attachment_site")
+        robots["iiwa14"] = load_robot(shared / "menagerie-iiwa14-kinematic" / "iiwa14_kinematic.xml", ee="attachment_site")
+    return robots
+
+
+def _reference(robot, qs):
+    ref = [robot.reference_fk_and_jacobian(q) for q in qs]
+    return np.array([r[0] for r in ref]), np.array([r[1] for r in ref])
+
+
+def _check_backend(make_kin, robot, num, x64, vmap=True):
+    qs = robot.random_q(np.random.default_rng(1), num)
+    pos_ref, jac_ref = _reference(robot, qs)
+    tol = 1e-9 if x64 else 5e-4
+    with jax.enable_x64(x64):
+        kin = make_kin()  # inside the context: MJX models take the dtype of their creation
+        if vmap:
+            pos, jac = jax.jit(jax.vmap(kin.fk_and_jacobian))(jnp.asarray(qs))
+        else:  # MJX: vmapping its kinematics compiles slowly on CPU; one compiled call per q
+            pos, jac = jax.jit(lambda qs: jax.lax.map(kin.fk_and_jacobian, qs))(jnp.asarray(qs))
+        assert pos.dtype == (jnp.float64 if x64 else jnp.float32)
+        np.testing.assert_allclose(pos, pos_ref, atol=tol)
+        np.testing.assert_allclose(jac, jac_ref, atol=tol)
+        if vmap:
+            np.testing.assert_allclose(jax.jit(kin.fk)(jnp.asarray(qs[0])), pos_ref[0], atol=tol)
+            np.testing.assert_allclose(kin.jacobian(jnp.asarray(qs[0])), jac_ref[0], atol=tol)
+
+
+@pytest.mark.parametrize("x64", [False, True])
+def test_chain_matches_mujoco_c(x64):
+    for robot in _robots().values():
+        _check_backend(robot.chain, robot, 100, x64)
+
+
+@pytest.mark.parametrize("x64", [False, True])
+def test_chain_matches_mujoco_c_menagerie(shared_data, x64):
+    robots = _robots(shared_data)
+    for name in ("panda", "iiwa14"):
+        _check_backend(robots[name].chain, robots[name], 100, x64)
+
+
+def test_chain_as_jit_argument_matches_closure():
+    robot = coman()
+    kin = robot.chain()
+    q = jnp.asarray(robot.q_start, jnp.float32)
+    p1, j1 = jax.jit(lambda k, q: k.fk_and_jacobian(q))(kin, q)  # traced constants
+    p2, j2 = jax.jit(kin.fk_and_jacobian)(q)  # folded constants
+    np.testing.assert_allclose(p1, p2, atol=1e-6)
+    np.testing.assert_allclose(j1, j2, atol=1e-6)
+
+
+@pytest.mark.parametrize("x64", [False, True])
+def test_mjx_matches_mujoco_c(x64):
+    robot = coman()
+    _check_backend(robot.mjx, robot, 100, x64, vmap=False)
+
+
+def test_mjx_jacobian_methods_agree():
+    robot = load_robot(ODD_XML, ee="tip", joints=["h0", "s1", "h1", "h3"], held={"held": 0.7})
+    qs = robot.random_q(np.random.default_rng(2), 4)
+    _, jac_ref = _reference(robot, qs)
+    for method in ("mjx", "jacfwd"):
+        fn = jax.jit(robot.mjx(method).jacobian)
+        jac = jnp.stack([fn(q) for q in jnp.asarray(qs, jnp.float32)])
+        np.testing.assert_allclose(jac, jac_ref, atol=5e-4)
+    with pytest.raises(InvalidInputError, match="geometric, mjx, jacfwd"):
+        robot.mjx("magic")
+
+
+def test_jacobian_matches_finite_differences():
+    with jax.enable_x64(True):
+        for name, robot in _robots().items():
+            kin = robot.chain()
+            q = jnp.asarray(robot.random_q(np.random.default_rng(3), 1)[0])
+            eps = 1e-6
+            fd = np.stack([(kin.fk(q.at[i].add(eps)) - kin.fk(q.at[i].add(-eps))) / (2 * eps)
+                           for i in range(kin.num_dofs)], axis=1)
+            np.testing.assert_allclose(kin.jacobian(q), fd, atol=1e-8, err_msg=name)
+            np.testing.assert_allclose(jax.jacfwd(kin.fk)(q), kin.jacobian(q), atol=1e-12, err_msg=name)
+
+
+def test_pytree_and_interface():
+    robot = planar_arm(3)
+    for kin in (robot.chain(), robot.mjx()):
+        assert kin.num_dofs == 3
+        np.testing.assert_array_equal(kin.lower, robot.lower)
+        leaves, treedef = jax.tree_util.tree_flatten(kin)
+        again = jax.tree_util.tree_unflatten(treedef, leaves)
+        fk = jax.jit(lambda k, q: k.fk(q))  # the backend as a jit argument (pytree)
+        np.testing.assert_allclose(fk(again, jnp.zeros(3)), fk(kin, jnp.zeros(3)), atol=1e-6)
+        with pytest.raises(InvalidInputError, match=r"q: expected shape \(3,\)"):
+            kin.fk(jnp.zeros(4))
+
+
+def test_vmap_equals_loop():
+    kin = coman().chain()
+    qs = jnp.asarray(coman().random_q(np.random.default_rng(4), 5), jnp.float32)
+    pos, jac = jax.vmap(kin.fk_and_jacobian)(qs)
+    for i in range(5):
+        p, j = kin.fk_and_jacobian(qs[i])
+        np.testing.assert_allclose(pos[i], p, atol=1e-6)
+        np.testing.assert_allclose(jac[i], j, atol=1e-6)
