@@ -97,7 +97,7 @@ def test_gradient_matches_finite_differences(setup):
     theta = jnp.full(ns.num_params, 0.02)
     grad = np.asarray(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)(theta))
     assert np.all(np.isfinite(grad))
-    direction = np.asarray(jax.random.normal(jax.random.key(1), theta.shape))
+    direction = np.array(jax.random.normal(jax.random.key(1), theta.shape))
     direction /= np.linalg.norm(direction)
     h = 2e-3
     fd = (float(f(theta + h * direction)) - float(f(theta - h * direction))) / (2 * h)
