@@ -48,13 +48,13 @@ DEFAULTS = {
 }
 
 
-def merge(base: dict, override: dict | None) -> dict:
-    """Recursive dict merge (override wins); unknown top-level keys are rejected."""
+def merge(base: dict, override: dict | None, _path: str = "config") -> dict:
+    """Recursive dict merge (override wins); unknown keys are rejected with their dotted path."""
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
     for k, v in (override or {}).items():
         if k not in out:
-            raise InvalidInputError(f"config.{k}", f"unknown setting; known: {sorted(out)}")
-        out[k] = merge(out[k], v) if isinstance(out[k], dict) and isinstance(v, dict) else v
+            raise InvalidInputError(f"{_path}.{k}", f"unknown setting; known: {sorted(out)}")
+        out[k] = merge(out[k], v, f"{_path}.{k}") if isinstance(out[k], dict) and isinstance(v, dict) else v
     return out
 
 
@@ -305,7 +305,7 @@ def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q,
             np.asarray(final.ee[g, 0]), np.asarray(final.q[g, 0]), np.asarray(base.ee[g]), np.asarray(base.q[g]),
             truth_x[g], truth_q[g], evolution_q=np.asarray(evo.q), evolution_x=np.asarray(evo.ee),
             joint_idx=joint_idx, joint_names=names,
-            title=f"{cfg['task']['name']}: goal {np.round(np.asarray(prob.goal), 3).tolist()} (run 0)")
+            title=f"{cfg['task']['name']}: goal {np.array2string(np.asarray(prob.goal), precision=3)} (run 0)")
     # Fig. 5: GMM over (s, f) with GMR, one Cartesian and one joint dimension
     from jaxhybrid.pdmp import forcing_dataset
 

@@ -70,7 +70,7 @@ def forcing_dataset(params: DMPParams, positions: Array) -> Array:
 
 
 def fit_prob_dmp(
-    params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-6
+    params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-4
 ) -> tuple[ProbDMP, EMInfo]:
     """Fit a probabilistic DMP: k-bins init on the phase, EM, then GMR at every step.
 
@@ -86,7 +86,9 @@ def fit_prob_dmp(
         positions: (M, N, D) time-aligned demonstrations (M * N >= num_components).
         num_components: static number of Gaussians K.
         em_config: static EM settings.
-        reg: () covariance regulariser.
+        reg: () covariance regulariser, relative to each dimension's variance. The default 1e-4 (a
+            noise floor of 1 % of a standard deviation) keeps float32 EM finite on 11-D COMAN data,
+            where 1e-6 gave NaN under jit (components that are nearly singular in float32).
 
     Returns:
         ``(pdmp, info)``: the :class:`ProbDMP` and the EM diagnostics.

@@ -96,7 +96,7 @@ def test_extracted_forcing_reproduces_demo_float32():
 
 def test_extract_forcing_continuous_form():
     with jax.enable_x64(True):
-        p = make_dmp_params(2, tau=1.0, dt=0.001)
+        p = make_dmp_params(2, tau=1.0, dt=0.001, kp=100.0)
         t = np.arange(1001) * 0.001
         y = np.stack([np.sin(t), t**3], 1)
         yd = np.stack([np.cos(t), 3 * t**2], 1)

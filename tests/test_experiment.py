@@ -52,8 +52,8 @@ def test_hydra_configs_compose_to_the_defaults():
 
 
 @pytest.mark.parametrize("override,field", [({"optimizer": {"c": 0.0}}, "c"), ({"optimizer": {"num_rollouts": 0}}, "num_rollouts"),
-                                            ({"task": {"goals": [[0.1, 0.2]]}}, "task.goals"), ({"nope": 1}, "config.nope"),
+                                            ({"task": {"goals": [[0.1, 0.2]]}}, "task.goals"), ({"optimizer": {"nope": 1}}, "config.optimizer.nope"),
                                             ({"optimizer": {"sigma_eps": -1.0}}, "sigma_eps")])
 def test_bad_settings_fail_before_any_work(tmp_path, override, field):
     with pytest.raises(InvalidInputError, match=field):
-        run_experiment(merge(TINY, override) if "nope" not in override else override, tmp_path, progress=lambda s: None)
+        run_experiment(merge(merge(DEFAULTS, TINY), override), tmp_path, progress=lambda s: None)
