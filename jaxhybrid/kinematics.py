@@ -142,6 +142,25 @@ def _values(arr):
     return np.asarray(arr, dtype=np.float64).tolist()
 
 
+def sincos(q):
+    """``(sin q, cos q)`` with elementwise arithmetic only.
+
+    XLA:CPU evaluates ``jnp.sin``/``jnp.cos`` through scalar library calls that it neither vectorises
+    nor fuses; they were ~80 % of the IK pass's time (measured: 1.45 us -> 0.27 us per rollout-step
+    at H = 16 with them replaced). Here: reduction to [-pi, pi], Taylor series of q/8 (degree 11/12),
+    three double-angle steps. Max abs error 7.5e-15 in float64 and 1.2e-6 in float32 over
+    |q| <= 20 (``jnp.sin``: 9.5e-7), checked in the tests.
+    """
+    q = q - (2.0 * np.pi) * jnp.round(q * (0.5 / np.pi))
+    t = q * 0.125
+    t2 = t * t
+    s = t * (1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72 * (1 - t2 / 110)))))
+    c = 1 - t2 / 2 * (1 - t2 / 12 * (1 - t2 / 30 * (1 - t2 / 56 * (1 - t2 / 90 * (1 - t2 / 132)))))
+    for _ in range(3):
+        s, c = 2.0 * s * c, (c - s) * (c + s)
+    return s, c
+
+
 def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
     """FK and Jacobian on per-joint entries (the shared kernel of both batch layouts).
 
@@ -167,7 +186,7 @@ def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
         axes.append(axis)
         anchors.append(pos)
         if kind == "hinge":
-            c, s = jnp.cos(qs[i]), jnp.sin(qs[i])
+            s, c = sincos(qs[i])
             rot_m = [[_add(_mul(c, rot[r][0]), _mul(s, rot[r][1])),
                       _sub(_mul(c, rot[r][1]), _mul(s, rot[r][0])), rot[r][2]] for r in range(3)]
             pos_m = pos

@@ -142,3 +142,16 @@ def test_vmap_equals_loop():
         p, j = kin.fk_and_jacobian(qs[i])
         np.testing.assert_allclose(pos[i], p, atol=1e-6)
         np.testing.assert_allclose(jac[i], j, atol=1e-6)
+
+
+def test_polynomial_sincos_matches_numpy():
+    from jaxhybrid.kinematics import sincos
+
+    x = np.linspace(-20.0, 20.0, 20001)
+    with jax.enable_x64(True):
+        s, c = sincos(jnp.asarray(x))
+        assert np.max(np.abs(np.asarray(s) - np.sin(x))) < 1e-13
+        assert np.max(np.abs(np.asarray(c) - np.cos(x))) < 1e-13
+    s, c = jax.jit(sincos)(jnp.asarray(x, jnp.float32))
+    assert np.max(np.abs(np.asarray(s) - np.sin(x))) < 3e-6
+    assert np.max(np.abs(np.asarray(c) - np.cos(x))) < 3e-6
