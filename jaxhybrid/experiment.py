@@ -331,3 +331,98 @@ def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q,
             comp["CMA-ES (evosax)"] = (np.arange(1, num_updates + 1) * (int(cfg["cmaes"]["population"]) + 1),
                                        np.asarray(cma_res[2].cost)[g][None])
         plots.comparison_figure(out / f"fig_optimisers_goal{g}.png", comp, title=f"goal {g}: cost against evaluations")
+
+
+def sample_reachable_goals(teacher, num: int, seed: int = 0, low=(0.12, -0.30, 0.05), high=(0.38, -0.10, 0.25)):
+    """``num`` goals drawn uniformly in a box (Waist frame, m) that the teacher reaches within 1 mm."""
+    rng = np.random.default_rng(seed)
+    goals, truths = [], []
+    while len(goals) < num:
+        g = rng.uniform(low, high)
+        try:
+            truths.append(teacher.joint_trajectory(g))
+        except InvalidInputError:
+            continue
+        goals.append(g)
+    return np.asarray(goals), np.asarray(truths)
+
+
+def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int = 0,
+                     progress: Callable[[str], None] = print) -> dict:
+    """Hybrid (one run per goal) vs the theta = 0 baseline on ``num_goals`` random reachable goals.
+
+    All goals are optimised together: one compiled call per chunk of updates. Writes
+    ``random_goals.json`` and ``fig_random_goals.png`` into ``out_dir``.
+    """
+    cfg = merge(DEFAULTS, cfg)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    opt = cfg["optimizer"]
+    robot = make_robot(cfg)
+    nspace = make_nullspace(cfg["nullspace"], robot)
+    sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
+    sconfig = SearchConfig(int(opt["num_rollouts"]), int(opt["chunk"]), str(opt["weighting"]))
+    num_updates = int(opt["num_updates"])
+    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg, robot)
+    goals_np, truth_q = sample_reachable_goals(teacher, num_goals, seed)
+    goals = jnp.asarray(goals_np, jnp.float32)
+    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
+    base = jax.jit(jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig)))(problems)
+
+    def chunk(keys, thetas):
+        def one(key, theta, problem):
+            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+            return run_search(key, fn, theta, sparams, sconfig)
+        return jax.vmap(one)(keys, thetas, problems)
+
+    theta = jnp.zeros((num_goals, nspace.num_params), jnp.float32)
+    t0 = time.perf_counter()
+    compiled = jax.jit(chunk).lower(jax.random.split(jax.random.key(seed), num_goals), theta).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i in range(num_updates // sconfig.num_updates):
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), num_goals)
+        theta, tr = compiled(keys, theta)
+        jax.block_until_ready(theta)
+        progress(f"[random goals] update {(i + 1) * sconfig.num_updates}/{num_updates}  ({time.perf_counter() - t0:.1f} s)")
+    wall = time.perf_counter() - t0
+    evaluate = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))
+    final = evaluate(problems, theta)
+    initial = evaluate(problems, jnp.zeros_like(theta))
+    hyb = joint_rms(final.q, truth_q)
+    bas = joint_rms(base.q, truth_q)
+    improvement = 1.0 - hyb / bas
+    ratio = np.asarray(final.cost.total) / np.asarray(initial.cost.total)
+    pct = lambda x: {p: float(np.percentile(x, p)) for p in (5, 25, 50, 75, 95)}  # noqa: E731
+    result = {
+        "num_goals": num_goals, "settings": cfg, "versions": versions(),
+        "fraction_hybrid_better": float(np.mean(hyb < bas)),
+        "joint_rms_improvement": {**_stats(improvement), "percentiles": pct(improvement)},
+        "hybrid_joint_rms_rad": _stats(hyb), "baseline_joint_rms_rad": _stats(bas),
+        "final_over_initial_cost": {**_stats(ratio), "percentiles": pct(ratio)},
+        "fraction_cost_halved": float(np.mean(ratio <= 0.5)),
+        "hybrid_goal_error_mm": _stats(np.asarray(final.goal_error) * 1e3),
+        "baseline_goal_error_mm": _stats(np.asarray(base.goal_error) * 1e3),
+        "hybrid_cartesian_rms_to_dmp_mm": _stats(np.asarray(final.cartesian_rms) * 1e3),
+        "baseline_cartesian_rms_to_dmp_mm": _stats(np.asarray(base.cartesian_rms) * 1e3),
+        "timing": {"compile_s": compile_s, "wall_s": wall,
+                   "rollouts": num_goals * (sconfig.num_rollouts + 1) * num_updates},
+        "goals": goals_np.tolist(),
+    }
+    write_json_atomic(out / "random_goals.json", result)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    axes[0].hist(improvement * 100, bins=20, color="navy")
+    axes[0].axvline(0, color="k", lw=1)
+    axes[0].set_xlabel("joint RMS improvement over the baseline [%]")
+    axes[0].set_ylabel("goals")
+    axes[1].scatter(bas, hyb, s=10, color="navy")
+    lim = [0, max(bas.max(), hyb.max()) * 1.05]
+    axes[1].plot(lim, lim, "k--", lw=1)
+    axes[1].set_xlabel("baseline joint RMS to teacher [rad]")
+    axes[1].set_ylabel("hybrid joint RMS to teacher [rad]")
+    fig.suptitle(f"{num_goals} random reachable goals, {cfg['task']['name']}")
+    plots._save(fig, out / "fig_random_goals.png")
+    progress(f"[random goals] hybrid better on {result['fraction_hybrid_better'] * 100:.0f}% of goals; written {out}")
+    return result
