@@ -16,15 +16,18 @@ TINY = {
     "gradient": {"num_steps": 6},
     "cmaes": {"population": 4},
 }
+# the gradient variant and CMA-ES have their own tests (test_search, test_hybrid); here they only
+# add compile time, so the end-to-end run leaves them out and the optimiser figure shows the search
+FAST = {**TINY, "gradient": {"enabled": False}, "cmaes": {"enabled": False}}
 
 
 def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
     lines = []
-    metrics = run_experiment(TINY, tmp_path, progress=lines.append)
+    metrics = run_experiment(FAST, tmp_path, progress=lines.append)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["goals"].keys() == metrics["goals"].keys() == {"goal0", "goal1"}
     for g in saved["goals"].values():
-        for method in ("hybrid", "baseline", "gradient", "cmaes"):
+        for method in ("hybrid", "baseline"):
             assert method in g
         assert np.isfinite(g["hybrid"]["final_cost"]["mean"])
         assert g["baseline"]["goal_error_mm"] < 1.0
