@@ -22,7 +22,7 @@ from jaxhybrid.dmp import (
 )
 from jaxhybrid.errors import InvalidInputError, JaxHybridError, ModelError, UnknownNameError
 from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, log_likelihood
-from jaxhybrid.gmr import GMRResult, condition, gmr
+from jaxhybrid.gmr import GMRResult, condition  # the function gmr stays in jaxhybrid.gmr (same name as the module)
 from jaxhybrid.gradient import run_gradient
 from jaxhybrid.hybrid import (
     HybridConfig,
@@ -54,7 +54,7 @@ __all__ = [
     "Robot", "RolloutResult", "SearchConfig", "SearchParams", "Teacher", "UnknownNameError", "affine_rollout",
     "apply_affine", "baseline", "batch_cost", "batch_mesh", "coman", "coman_teacher", "condition", "damped_pinv",
     "endpoint_goal", "evaluate_rollout", "extract_forcing", "fit_gmm", "fit_gmm_checked", "fit_model",
-    "fit_prob_dmp", "gmr", "ik_increment", "ik_pass", "ik_pass_batch", "init_kbins", "init_kmeans_pp",
+    "fit_prob_dmp", "ik_increment", "ik_pass", "ik_pass_batch", "init_kbins", "init_kmeans_pp",
     "load_csv", "load_npz", "load_robot", "log_likelihood", "make_demonstrations", "make_dmp_params",
     "make_hybrid_params", "make_ik_params", "make_problem", "make_search_params", "nullspace_projector", "phase",
     "planar_arm", "reward_weights", "rollout", "run_gradient", "run_search", "save_npz", "shard_batched",

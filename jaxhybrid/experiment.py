@@ -263,6 +263,8 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
             "ik_goal_error_mm": _stats(np.asarray(final.ik_goal_error[g]) * 1e3),
             "joint_rms_to_teacher_rad": _stats(hyb_rms),
             "joint_rms_improvement_vs_baseline": float(1.0 - hyb_rms.mean() / base_rms),
+            # the joint DMP towards g_q*(0), before any search: what the search itself adds
+            "joint_rms_to_teacher_at_theta0_rad": float(joint_rms(initial.q[g][0], truth_q[g])),
             "cartesian_rms_to_dmp_mm": _stats(np.asarray(final.cartesian_rms[g]) * 1e3),
             "min_singular_value": float(np.min(final.min_sigma[g])),
             "theta_norm": _stats(np.linalg.norm(np.asarray(theta[g]), axis=-1)),
@@ -399,6 +401,7 @@ def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int 
         "fraction_hybrid_better": float(np.mean(hyb < bas)),
         "joint_rms_improvement": {**_stats(improvement), "percentiles": pct(improvement)},
         "hybrid_joint_rms_rad": _stats(hyb), "baseline_joint_rms_rad": _stats(bas),
+        "hybrid_at_theta0_joint_rms_rad": _stats(joint_rms(initial.q, truth_q)),
         "final_over_initial_cost": {**_stats(ratio), "percentiles": pct(ratio)},
         "fraction_cost_halved": float(np.mean(ratio <= 0.5)),
         "hybrid_goal_error_mm": _stats(np.asarray(final.goal_error) * 1e3),

@@ -24,7 +24,13 @@ from sklearn.mixture import GaussianMixture
 from jaxhybrid.dmp import affine_rollout, apply_affine, extract_forcing, make_dmp_params, rollout
 from jaxhybrid.gmm import EMConfig, fit_gmm, init_kbins
 from jaxhybrid.gmr import gmr
-from jaxhybrid.pdmp import forcing_dataset
+from jaxhybrid.pdmp import forcing_dataset as _raw_forcing_dataset
+
+
+def forcing_dataset(params, positions):
+    """{s, f} rows, standardised per dimension as ``fit_prob_dmp`` does before EM (float32-safe)."""
+    data = _raw_forcing_dataset(params, positions)
+    return (data - data.mean(0)[None]) / data.std(0)[None]
 
 NUM_DEMOS, NUM_STEPS, DIM, K = 4, 700, 10, 4
 
@@ -69,7 +75,8 @@ def make_demos(seed=0):
 def bench_em(repeats, results):
     params = make_dmp_params(DIM, tau=7.0, dt=7.0 / (NUM_STEPS - 1))
     data = forcing_dataset(params, jnp.asarray(make_demos(), jnp.float32))  # (2800, 11)
-    init = init_kbins(data, K)
+    reg = 1e-4  # the regulariser fit_prob_dmp uses on standardised data
+    init = init_kbins(data, K, reg)
     n_iter = 50
     cfg = EMConfig(max_iter=n_iter, tol=0.0)
     # the peer runs first: run right after the JAX loop, it measured up to 15x slower (thread contention)
@@ -78,7 +85,7 @@ def bench_em(repeats, results):
     prec = np.linalg.inv(np.asarray(init.covariances, np.float64))
 
     def sk(max_iter):
-        gm = GaussianMixture(K, covariance_type="full", tol=0.0, max_iter=max_iter, reg_covar=1e-6,
+        gm = GaussianMixture(K, covariance_type="full", tol=0.0, max_iter=max_iter, reg_covar=reg,
                              weights_init=w / w.sum(), means_init=np.asarray(init.means, np.float64),
                              precisions_init=0.5 * (prec + np.swapaxes(prec, -1, -2)), init_params="random_from_data")
         with warnings.catch_warnings():
@@ -89,7 +96,8 @@ def bench_em(repeats, results):
     t_sk = (_median_time(lambda: sk(n_iter + 10), repeats) - _median_time(lambda: sk(10), repeats)) / n_iter
     t_sk_total = _median_time(lambda: sk(n_iter), repeats) / n_iter
     gm = sk(n_iter)
-    compiled, t_compile = _compile(fit_gmm, data, init, config=cfg)
+    fit = lambda x, g0, config: fit_gmm(x, g0, config, reg)  # noqa: E731
+    compiled, t_compile = _compile(fit, data, init, config=cfg)
     t_jax = _median_time(lambda: _block(compiled(data, init)), repeats) / n_iter
     _, info = compiled(data, init)
 
@@ -119,7 +127,7 @@ def _numpy_gmr(w, mu, cov, q):
 def bench_gmr(repeats, results):
     params = make_dmp_params(DIM, tau=7.0, dt=7.0 / (NUM_STEPS - 1))
     data = forcing_dataset(params, jnp.asarray(make_demos(), jnp.float32))
-    gmm, _ = jax.jit(fit_gmm, static_argnames="config")(data, init_kbins(data, K), config=EMConfig(max_iter=100))
+    gmm, _ = jax.jit(fit_gmm, static_argnames="config")(data, init_kbins(data, K, 1e-4), config=EMConfig(max_iter=100), reg=1e-4)
     q = data[:NUM_STEPS, :1]
     compiled, t_compile = _compile(gmr, gmm, q)
     t_jax = _median_time(lambda: _block(compiled(gmm, q)), max(repeats, 50))
