@@ -194,10 +194,13 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     cost_curve = np.concatenate([np.asarray(t.cost) for t in traces], axis=-1)  # (G, R, U)
     theta_hist = np.concatenate([np.asarray(t.theta) for t in traces], axis=-2)  # (G, R, U, P)
 
-    eval_fn = jax.vmap(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig),
-                                in_axes=(None, 0)), in_axes=(0, 0))
-    final = jax.jit(eval_fn)(problems, theta)
-    initial = jax.jit(eval_fn)(problems, theta0)
+    def rollout_fn(problem, th):
+        return hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig)
+
+    eval_runs = jax.jit(jax.vmap(jax.vmap(rollout_fn, in_axes=(None, 0)), in_axes=(0, 0)))  # goals x runs
+    eval_goals = jax.jit(jax.vmap(rollout_fn))  # one theta per goal
+    final = eval_runs(problems, theta)
+    initial = eval_runs(problems, theta0)
 
     # ---- gradient variant (Adam through the IK pass) and CMA-ES, one run per goal and seed
     g_cfg, e_cfg = cfg["gradient"], cfg["cmaes"]
@@ -212,7 +215,7 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
             return jax.vmap(one)(problems)
 
         c_grad, w_grad, (g_theta, g_trace), _ = _timed(grad_all, problems)
-        grad_final = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))(problems, g_theta)
+        grad_final = eval_goals(problems, g_theta)
         grad_res = (c_grad, w_grad, g_trace, grad_final)
         progress(f"[gradient] final cost {np.round(np.asarray(grad_final.cost.total), 2).tolist()}  ({w_grad:.1f} s)")
     if e_cfg["enabled"]:
@@ -226,7 +229,7 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
             return jax.vmap(one)(keys, problems)
 
         c_cma, w_cma, (e_theta, e_trace), _ = _timed(cma_all, jax.random.split(jax.random.fold_in(key, 1), num_goals), problems)
-        cma_final = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))(problems, e_theta)
+        cma_final = eval_goals(problems, e_theta)
         cma_res = (c_cma, w_cma, e_trace, cma_final)
         progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({w_cma:.1f} s)")
 
