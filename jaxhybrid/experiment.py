@@ -90,6 +90,14 @@ def write_json_atomic(path: Path, data) -> None:
     os.replace(tmp, path)
 
 
+def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> Callable:
+    """``search(key, theta0, problem) -> (theta, trace)``: eq. 15 for one goal, vmappable over goals/seeds."""
+    def search(key, theta, problem):
+        cost = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+        return run_search(key, cost, theta, sparams, sconfig)
+    return search
+
+
 def _timed(fn, *args):
     """(compile seconds, run seconds, result) of jit-compiled ``fn``."""
     t0 = time.perf_counter()
@@ -170,10 +178,9 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
     theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
 
+    one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
+
     def search_chunk(keys, thetas):
-        def one(key, theta, problem):
-            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
-            return run_search(key, fn, theta, sparams, sconfig)
         return jax.vmap(jax.vmap(one, in_axes=(0, 0, None)), in_axes=(0, 0, 0))(keys, thetas, problems)
 
     key = jax.random.key(int(cfg["seed"]))
@@ -374,10 +381,9 @@ def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int 
     problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
     base = jax.jit(jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig)))(problems)
 
+    one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
+
     def chunk(keys, thetas):
-        def one(key, theta, problem):
-            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
-            return run_search(key, fn, theta, sparams, sconfig)
         return jax.vmap(one)(keys, thetas, problems)
 
     theta = jnp.zeros((num_goals, nspace.num_params), jnp.float32)

@@ -260,7 +260,9 @@ def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params:
     ik = ik_pass(kin, model.q_start, problem.path, theta0, nullspace, phase, dt, params.ik,
                  feedback=config.ik_feedback, store_trajectory=True)
     ee = jax.vmap(kin.fk)(ik.q)
-    hybrid_at_zero = evaluate_rollout(kin, model, problem, theta0, nullspace, params, config)
+    # the hybrid cost of theta = 0, from the same IK pass (its last state is g_q*(0))
+    hybrid_at_zero = _rollout_from_joint_goal(kin, model, problem, theta0, ik.q_final, ik.final_error, ik.min_sigma,
+                                              nullspace, params, config)
     return BaselineResult(
         q=ik.q,
         ee=ee,

@@ -10,8 +10,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxhybrid import hybrid  # noqa: E402
-from jaxhybrid.experiment import DEFAULTS, make_nullspace, merge, setup, versions  # noqa: E402
-from jaxhybrid.search import SearchConfig, make_search_params, run_search  # noqa: E402
+from jaxhybrid.experiment import DEFAULTS, make_goal_search, make_nullspace, merge, setup, versions  # noqa: E402
+from jaxhybrid.search import SearchConfig, make_search_params  # noqa: E402
 
 
 def build(num_rollouts=32, num_updates=250):
@@ -21,12 +21,12 @@ def build(num_rollouts=32, num_updates=250):
     sparams = make_search_params(nspace.num_params, c=3.0, sigma_eps=1e-4)
     sconfig = SearchConfig(num_rollouts, num_updates)
 
+    search = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
+
     def optimise(keys, goals):
         """Whole optimisation for a batch of goals (B,3) with keys (B,): final thetas (B, P)."""
         def one(key, goal):
-            problem = hybrid.make_problem(model, goal, hconfig)
-            fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
-            theta, trace = run_search(key, fn, jnp.zeros(nspace.num_params), sparams, sconfig)
+            theta, trace = search(key, jnp.zeros(nspace.num_params), hybrid.make_problem(model, goal, hconfig))
             return theta, trace.cost[-1]
         return jax.vmap(one)(keys, goals)
 
