@@ -13,7 +13,7 @@ import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from jaxhybrid.experiment import run_experiment  # noqa: E402
+from jaxhybrid.paper.experiment import run_experiment  # noqa: E402
 
 
 @hydra.main(config_path="../configs", config_name="config", version_base="1.3")

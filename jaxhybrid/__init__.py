@@ -4,7 +4,8 @@ Implements Huang, Silvério, Rozo and Caldwell, "Hybrid Probabilistic Trajectory
 Null-Space Exploration", ICRA 2018, as pure, jit/vmap-friendly functions. One module per concept:
 ``gmm`` (EM), ``gmr``, ``dmp``, ``pdmp`` (probabilistic DMP), ``demos``, ``robot`` / ``kinematics`` /
 ``mjx_kinematics``, ``ik``, ``nullspace``, ``costs``, ``hybrid`` (Algorithm 1), ``search`` (eq. 15),
-``gradient``, ``cmaes``, ``teacher``, ``sharding``, ``experiment``, ``plots``.
+``gradient``, ``cmaes``, ``sharding``. The paper's application (COMAN, teacher, experiment, figures)
+is the subpackage ``jaxhybrid.paper``.
 """
 
 from jaxhybrid.costs import CostParts
@@ -40,15 +41,16 @@ from jaxhybrid.hybrid import (
 from jaxhybrid.ik import IKParams, IKResult, damped_pinv, ik_increment, ik_pass, ik_pass_batch, make_ik_params, nullspace_projector
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
-from jaxhybrid.robot import COMAN_GOALS, Robot, coman, load_robot, planar_arm
+from jaxhybrid.robot import Robot, load_robot, planar_arm
 from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
 from jaxhybrid.sharding import batch_mesh, shard_batched
-from jaxhybrid.teacher import Teacher, coman_teacher
+from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
+from jaxhybrid.paper.teacher import Teacher, coman_teacher
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "COMAN_GOALS", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",
+    "COMAN_GOALS", "COMAN_Q_START", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",
     "EMInfo", "GMM", "GMRResult", "HybridConfig", "HybridModel", "HybridParams", "HybridProblem", "IKParams",
     "IKResult", "InvalidInputError", "JaxHybridError", "ModelError", "PostureAttractor", "ProbDMP", "RBFVelocity",
     "Robot", "RolloutResult", "SearchConfig", "SearchParams", "Teacher", "UnknownNameError", "affine_rollout",

@@ -5,10 +5,8 @@ that move it; every other joint is held at a fixed value. It hands out two inter
 kinematics backends, :meth:`Robot.chain` (fast, pure JAX) and :meth:`Robot.mjx` (``mujoco.mjx``),
 and a MuJoCo C reference (:meth:`Robot.reference_fk_and_jacobian`) for tests.
 
-Frames: positions are in the model's world frame. For :func:`coman` that is COMAN's ``Waist``
-(= ``base_link``) frame: x forward, y left, z up, origin at the waist link. The paper's two
-Cartesian goals (Huang et al., ICRA 2018, Sec. V) are :data:`COMAN_GOALS`, in that frame; both are
-reachable within the joint limits from :data:`COMAN_Q_START` (``tests/test_ik.py`` checks it).
+Frames: positions are in the model's world frame. COMAN, the paper's robot, lives in
+:mod:`jaxhybrid.paper.coman`.
 
 Joint limits: limited joints keep their ``range``; unlimited ones get ``-inf``/``+inf``.
 """
@@ -28,16 +26,6 @@ from jaxhybrid.errors import InvalidInputError, ModelError, UnknownNameError
 
 _SUPPORTED = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _TYPE_NAMES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
-
-#: COMAN start posture (rad), order of ``coman().joint_names``: waist straight, right arm hanging
-#: slightly forward and out (RShSag -0.3, RShLat -0.2) with the elbow bent 0.8 rad; every joint is
-#: >= 0.2 rad from its limits (except RElbj, 0.8 from 0, 1.56 from -2.36) and the position Jacobian's
-#: smallest singular value is ~0.14 m, far from singular.
-COMAN_Q_START = np.array([0.0, 0.0, 0.0, -0.3, -0.2, 0.0, -0.8, 0.0, 0.0, 0.0])
-
-#: The paper's two Cartesian goals (m) for COMAN's right hand, in the Waist (base_link) frame.
-COMAN_GOALS = np.array([[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]])
-
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Robot:
@@ -267,16 +255,6 @@ def load_robot(
         joint_types=tuple(_SUPPORTED[int(m.jnt_type[j])] for j in chain),
         qpos_held=qpos_held,
     )
-
-
-def coman() -> Robot:
-    """COMAN's waist + right arm (10 DoF), end-effector site ``right_hand`` (the RSoftHand frame).
-
-    Joints: WaistLat, WaistSag, WaistYaw, RShSag, RShLat, RShYaw, RElbj, RForearmPlate, RWrj1, RWrj2.
-    Frame: Waist (= base_link). ``q_start`` is :data:`COMAN_Q_START`; goals :data:`COMAN_GOALS`.
-    """
-    xml = resources.files("jaxhybrid.models").joinpath("coman_right_arm.xml").read_text()
-    return load_robot(xml, ee="right_hand", q_start=COMAN_Q_START, name="coman_right_arm")
 
 
 def planar_xml(num_links: int = 3, link_length: float | None = None) -> str:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.experiment import DEFAULTS, merge, run_experiment
+from jaxhybrid.paper.experiment import DEFAULTS, merge, run_experiment
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = {

@@ -9,9 +9,9 @@ import pytest
 from jaxhybrid import costs, hybrid, nullspace
 from jaxhybrid.demos import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.robot import coman
+from jaxhybrid.paper.coman import coman
 from jaxhybrid.search import SearchConfig, make_search_params, run_search
-from jaxhybrid.teacher import coman_teacher
+from jaxhybrid.paper.teacher import coman_teacher
 
 NUM_STEPS = 200
 GOAL = np.array([0.3, -0.2, 0.18])

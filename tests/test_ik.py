@@ -8,7 +8,8 @@ import pytest
 from jaxhybrid import ik
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
-from jaxhybrid.robot import COMAN_GOALS, coman, load_robot, planar_arm
+from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.paper.coman import COMAN_GOALS, coman
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.robot import coman, load_robot, planar_arm
+from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.paper.coman import coman
 
 # Offsets, quaternions, a slide, a joint anchor, a ref (qpos0 != 0), a held joint and a body ee.
 ODD_XML = """

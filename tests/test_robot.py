@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError, ModelError, UnknownNameError
-from jaxhybrid.robot import COMAN_GOALS, COMAN_Q_START, coman, load_robot, planar_arm, planar_xml
+from jaxhybrid.robot import load_robot, planar_arm, planar_xml
+from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
 
 TREE_XML = """
 <mujoco model="tree">

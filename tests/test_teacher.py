@@ -8,8 +8,8 @@ import pytest
 
 from jaxhybrid import ik, nullspace
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.robot import coman
-from jaxhybrid.teacher import Teacher, coman_teacher, minimum_jerk
+from jaxhybrid.paper.coman import coman
+from jaxhybrid.paper.teacher import Teacher, coman_teacher, minimum_jerk
 
 
 @pytest.fixture(scope="module")

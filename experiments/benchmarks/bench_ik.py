@@ -25,7 +25,7 @@ import numpy as np
 
 from jaxhybrid import ik
 from jaxhybrid.nullspace import ConstantVelocity
-from jaxhybrid.robot import COMAN_GOALS, coman
+from jaxhybrid.paper.coman import COMAN_GOALS, coman
 
 
 def _median_time(fn, runs: int) -> float:

@@ -10,7 +10,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxhybrid import hybrid  # noqa: E402
-from jaxhybrid.experiment import DEFAULTS, make_goal_search, make_nullspace, merge, setup, versions  # noqa: E402
+from jaxhybrid.paper.experiment import DEFAULTS, make_goal_search, make_nullspace, merge, setup, versions  # noqa: E402
 from jaxhybrid.search import SearchConfig, make_search_params  # noqa: E402
 
 

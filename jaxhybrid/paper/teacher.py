@@ -185,7 +185,7 @@ class Teacher:
 
 
 def coman_teacher(robot, task: str = "handshake", **kwargs) -> Teacher:
-    """The teacher for the built-in COMAN robot (``jaxhybrid.robot.coman()``) and a task."""
+    """The teacher for the built-in COMAN robot (``jaxhybrid.paper.coman.coman()``) and a task."""
     style = COMAN_HANDSHAKE_STYLE if task == "handshake" else COMAN_STRIKING_STYLE
     return Teacher(
         fk_jac=robot.reference_fk_and_jacobian,

@@ -22,14 +22,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxhybrid import hybrid, nullspace as ns, plots
+from jaxhybrid import hybrid, nullspace as ns
+from jaxhybrid.paper import plots
 from jaxhybrid.demos import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig
 from jaxhybrid.gradient import run_gradient
-from jaxhybrid.robot import coman
+from jaxhybrid.paper.coman import coman
 from jaxhybrid.search import SearchConfig, make_search_params, run_search
-from jaxhybrid.teacher import coman_teacher
+from jaxhybrid.paper.teacher import coman_teacher
 
 DEFAULTS = {
     "robot": {"name": "coman"},
