@@ -24,9 +24,10 @@ class ModelError(JaxHybridError, ValueError):
 class UnknownNameError(ModelError, KeyError):
     """A name (joint, body, site) does not exist in the model; the message lists the valid ones."""
 
-    def __init__(self, kind: str, name: str, valid):
-        self.kind, self.name, self.valid = kind, name, tuple(valid)
-        super().__init__(f"unknown {kind} {name!r}; the model has: {', '.join(self.valid)}")
+    def __init__(self, kind: str, name: str, valid, where: str | None = None):
+        self.kind, self.name, self.valid, self.where = kind, name, tuple(valid), where
+        place = f" in {where}" if where else ""
+        super().__init__(f"unknown {kind} {name!r}{place}; the model has: {', '.join(self.valid)}")
 
     def __str__(self):  # KeyError would otherwise quote the whole message
         return self.args[0]

@@ -43,6 +43,8 @@ class Robot:
         joint_ids, qpos_adr, dof_adr: (D,) MuJoCo ids / qpos and dof addresses of the chain joints.
         joint_types: (D,) ``"hinge"`` or ``"slide"``.
         qpos_held: (nq,) full qpos with the held joints at their values (chain entries are ignored).
+        keyframe_names: names of the model's keyframes (``<keyframe><key name=.../>``), in model
+            order; an unnamed key is listed as ``""``.
     """
 
     name: str
@@ -59,6 +61,7 @@ class Robot:
     dof_adr: tuple[int, ...]
     joint_types: tuple[str, ...]
     qpos_held: np.ndarray
+    keyframe_names: tuple[str, ...] = ()
 
     @property
     def num_dofs(self) -> int:
@@ -83,6 +86,14 @@ class Robot:
         qpos = self.qpos_held.copy()
         qpos[list(self.qpos_adr)] = q
         return qpos
+
+    def keyframe_q(self, name: str) -> np.ndarray:
+        """(D,) the chain posture stored in keyframe ``name`` (its ``qpos`` at the chain joints).
+
+        Raises:
+            UnknownNameError: no keyframe of that name (the message lists the keyframe names).
+        """
+        return _keyframe_q(self.model, name, self.qpos_adr, self.keyframe_names)
 
     def check_q(self, q, field: str = "q") -> np.ndarray:
         """Validate a joint vector eagerly: finite, shape (D,)."""
@@ -134,7 +145,22 @@ def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
     return [mujoco.mj_id2name(m, obj, i) or "" for i in range(count)]
 
 
-def _resolve_ee(m: mujoco.MjModel, ee: str) -> tuple[str, int, int]:
+def _keyframe_q(m: mujoco.MjModel, name: str, qpos_adr, keyframe_names, where=None) -> np.ndarray:
+    if not isinstance(name, str) or name not in keyframe_names or not name:
+        valid = [k for k in keyframe_names if k] or ["(no named keyframes)"]
+        raise UnknownNameError("keyframe", name, valid, where)
+    key = keyframe_names.index(name)
+    return np.array(m.key_qpos[key][list(qpos_adr)], dtype=float)
+
+
+def _source_name(source) -> str:
+    """How messages name the model: its file path, or "XML string"."""
+    if isinstance(source, str) and source.lstrip().startswith("<"):
+        return "XML string"
+    return repr(str(source))
+
+
+def _resolve_ee(m: mujoco.MjModel, ee: str, where: str = "the model") -> tuple[str, int, int]:
     sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
     bodies = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
     if ee in sites:
@@ -144,7 +170,7 @@ def _resolve_ee(m: mujoco.MjModel, ee: str) -> tuple[str, int, int]:
         bid = bodies.index(ee)
         return "body", bid, bid
     valid = [f"site:{s}" for s in sites if s] + [f"body:{b}" for b in bodies[1:] if b]
-    raise UnknownNameError("end-effector (site or body)", ee, valid)
+    raise UnknownNameError("end-effector (site or body)", ee, valid or ["(no sites or bodies)"], where)
 
 
 def _path_joints(m: mujoco.MjModel, body: int) -> list[int]:
@@ -176,7 +202,9 @@ def load_robot(
         joints: chain joint names (any order; sorted root to tip). Default: all hinge/slide joints
             on the path from the root to the end-effector.
         held: values for joints outside the chain (default: the model's ``qpos0``).
-        q_start: (D,) default start posture (default: the middle of finite limits, else 0).
+        q_start: (D,) default start posture, or the name (str) of a keyframe of the model whose
+            ``qpos`` at the chain joints is used (held joints keep ``held``/``qpos0``). Default: the
+            middle of finite limits, else 0. It must lie within the joint limits.
         name: robot name (default: the model's name).
 
     Returns:
@@ -185,8 +213,10 @@ def load_robot(
     Raises:
         ModelError: missing/uncompilable file, ball/free joint on the path, empty chain, or a
             chosen joint that does not move the end-effector.
-        UnknownNameError: unknown end-effector or joint name (the message lists valid names).
-        InvalidInputError: bad ``held`` or ``q_start`` values.
+        UnknownNameError: unknown end-effector, joint or keyframe name (the message names the
+            model file and lists the valid names).
+        InvalidInputError: bad ``held`` or ``q_start`` values (non-finite, wrong size, outside the
+            joint limits).
 
     Examples:
         >>> robot = load_robot('<mujoco><worldbody><body><joint name="j" axis="0 0 1"/>'
@@ -195,7 +225,8 @@ def load_robot(
         (('j',), 1)
     """
     m = _compile(source)
-    ee_kind, ee_id, ee_body = _resolve_ee(m, ee)
+    where = _source_name(source)
+    ee_kind, ee_id, ee_body = _resolve_ee(m, ee, where)
     all_joints = _names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)
     path = _path_joints(m, ee_body)
     for j in path:
@@ -209,7 +240,7 @@ def load_robot(
         chain = []
         for jn in joints:
             if jn not in all_joints:
-                raise UnknownNameError("joint", jn, [n for n in all_joints if n])
+                raise UnknownNameError("joint", jn, [n for n in all_joints if n], where)
             j = all_joints.index(jn)
             if j not in path:
                 on_path = [all_joints[k] for k in path]
@@ -224,7 +255,7 @@ def load_robot(
     qpos_held = np.array(m.qpos0, dtype=float)
     for jn, val in (held or {}).items():
         if jn not in all_joints:
-            raise UnknownNameError("joint", jn, [n for n in all_joints if n])
+            raise UnknownNameError("joint", jn, [n for n in all_joints if n], where)
         j = all_joints.index(jn)
         if j in chain:
             raise InvalidInputError("held", f"joint {jn!r} is in the chain; hold only other joints")
@@ -236,9 +267,19 @@ def load_robot(
     rng = np.asarray(m.jnt_range[chain], dtype=float)
     lower = np.where(limited, rng[:, 0], -np.inf)
     upper = np.where(limited, rng[:, 1], np.inf)
+    keyframe_names = tuple(_names(m, mujoco.mjtObj.mjOBJ_KEY, m.nkey))
+    qpos_adr = tuple(int(m.jnt_qposadr[j]) for j in chain)
+    chain_names = [all_joints[j] for j in chain]
     if q_start is None:
         q_start = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (np.nan_to_num(lower) + np.nan_to_num(upper)), 0.0)
-    q_start = as_finite_array("q_start", q_start, shape=(len(chain),))
+        field = "q_start"
+    elif isinstance(q_start, str):
+        field = f"q_start (keyframe {q_start!r})"
+        q_start = _keyframe_q(m, q_start, qpos_adr, keyframe_names, where)
+    else:
+        field = "q_start"
+    q_start = as_finite_array(field, q_start, shape=(len(chain),))
+    _check_within_limits(field, q_start, lower, upper, chain_names)
     return Robot(
         name=name or m.names.split(b"\0")[0].decode() or "robot",
         joint_names=tuple(all_joints[j] for j in chain),
@@ -250,11 +291,21 @@ def load_robot(
         ee_kind=ee_kind,
         ee_id=ee_id,
         joint_ids=tuple(int(j) for j in chain),
-        qpos_adr=tuple(int(m.jnt_qposadr[j]) for j in chain),
+        qpos_adr=qpos_adr,
         dof_adr=tuple(int(m.jnt_dofadr[j]) for j in chain),
         joint_types=tuple(_SUPPORTED[int(m.jnt_type[j])] for j in chain),
         qpos_held=qpos_held,
+        keyframe_names=keyframe_names,
     )
+
+
+def _check_within_limits(field: str, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names) -> None:
+    """Raise naming ``field`` and the joints where ``q`` lies outside ``[lower, upper]``."""
+    tol = 1e-9 * (1.0 + np.abs(q))
+    bad = np.flatnonzero((q < lower - tol) | (q > upper + tol))
+    if bad.size:
+        detail = ", ".join(f"{names[i]}={q[i]:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]" for i in bad)
+        raise InvalidInputError(field, f"outside the joint limits: {detail}")
 
 
 def planar_xml(num_links: int = 3, link_length: float | None = None) -> str:
