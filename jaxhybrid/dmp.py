@@ -21,7 +21,7 @@ Defaults of :func:`make_dmp_params` and why:
   forcing term has faded to ~2 % at the end of a demonstration when ``tau`` is set to its duration,
   while keeping :math:`1/s` (which scales the extracted forcing) below ~55.
 * ``kp = 400`` (so ``kv = 40``): in real time the spring has natural frequency
-  :math:`\sqrt{K^p}/\tau = 20/\tau`, a time constant of a twentieth of the movement. The
+  :math:`\\sqrt{K^p}/\\tau = 20/\\tau`, a time constant of a twentieth of the movement. The
   homogeneous response has then decayed to ~1e-7 of the start offset at ``t = tau`` (with
   ``kp = 100`` it is still 6e-4, i.e. ~0.5 mm at the hand for a 1-rad joint move), so a rollout
   towards a *new* goal has converged by its last step -- the executed joint trajectory must.

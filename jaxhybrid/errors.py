@@ -31,3 +31,19 @@ class UnknownNameError(ModelError, KeyError):
 
     def __str__(self):  # KeyError would otherwise quote the whole message
         return self.args[0]
+
+
+class NonFiniteError(JaxHybridError, FloatingPointError):
+    """A computation produced NaN/inf where a finite result is required (the message says where)."""
+
+
+class JaxHybridWarning(UserWarning):
+    """Base class of the warnings jaxhybrid emits (filter them with ``warnings.simplefilter``)."""
+
+
+class ConvergenceWarning(JaxHybridWarning):
+    """An iterative fit (EM) stopped without converging, or ended degenerate (empty components)."""
+
+
+class ModelWarning(JaxHybridWarning):
+    """A robot model loads, but something in it is probably not what its author meant."""

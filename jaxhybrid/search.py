@@ -14,6 +14,14 @@ The whole run of updates is one ``lax.scan``, so one outer ``jit`` compiles a ru
 
 The paper uses raw costs with ``c = 3``, so the default keeps that; PI^BB's normalisation is the
 better choice when ``J``'s scale is unknown (it never collapses onto a single rollout).
+
+Non-finite costs: a rollout whose cost is NaN or inf gets weight 0. An update in which *every*
+rollout is non-finite keeps theta unchanged (it never becomes NaN) and is flagged in the trace
+(:attr:`SearchTrace.all_nonfinite`; :attr:`SearchTrace.num_nonfinite` counts the non-finite
+rollouts of every update). Under ``jit`` these flags are the report; an *eager* call of
+:func:`run_search` (outside any ``jit``/``vmap``), and :func:`run_search_checked`, raise
+:class:`~jaxhybrid.errors.NonFiniteError` when more than ``config.max_nonfinite_updates`` updates
+had no finite rollout.
 """
 
 from __future__ import annotations
@@ -25,7 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid.errors import InvalidInputError
+from jaxhybrid._validate import as_finite_array, check_shape, integer, is_tracer, scalar
+from jaxhybrid.errors import InvalidInputError, NonFiniteError
 
 WEIGHTINGS = ("paper", "pibb")
 
@@ -37,18 +46,25 @@ class SearchConfig:
     ``num_rollouts`` (H) is not given in the paper; 32 is our default: about 3 samples per
     null-space parameter for the 10-DoF COMAN chain, enough for a low-variance weighted mean, and a
     population that still fills a CPU core's vector lanes without slowing a 250-update run.
+
+    Attributes:
+        num_rollouts: H >= 1, rollouts per update (an integer; ``2.5`` is refused).
+        num_updates: U >= 1, updates per run.
+        weighting: ``"paper"`` or ``"pibb"`` (see the module docstring).
+        max_nonfinite_updates: how many updates without a single finite rollout an eager run
+            tolerates before raising :class:`~jaxhybrid.errors.NonFiniteError` (default 0: any such
+            update means the cost is broken for the whole population). Jitted runs only flag them.
     """
 
     num_rollouts: int = 32
     num_updates: int = 250
     weighting: str = "paper"
+    max_nonfinite_updates: int = 0
 
     def __post_init__(self):
-        if int(self.num_rollouts) < 1:
-            raise InvalidInputError("num_rollouts", f"must be >= 1, got {self.num_rollouts}")
-        if int(self.num_updates) < 1:
-            raise InvalidInputError("num_updates", f"must be >= 1, got {self.num_updates}")
-        if self.weighting not in WEIGHTINGS:
+        for name, minimum in (("num_rollouts", 1), ("num_updates", 1), ("max_nonfinite_updates", 0)):
+            object.__setattr__(self, name, integer(name, getattr(self, name), minimum=minimum))
+        if not isinstance(self.weighting, str) or self.weighting not in WEIGHTINGS:
             raise InvalidInputError("weighting", f"must be one of {WEIGHTINGS}, got {self.weighting!r}")
 
 
@@ -60,34 +76,62 @@ class SearchParams(NamedTuple):
 
 
 def make_search_params(num_params: int, *, c: float = 3.0, sigma_eps=1e-4) -> SearchParams:
-    """Validated search hyper-parameters; ``sigma_eps`` is a scalar (times I), a (P,) diagonal or (P,P)."""
-    c_arr = np.asarray(c, dtype=float)
-    if c_arr.shape != () or not np.isfinite(c_arr) or c_arr <= 0:
+    """Validated search hyper-parameters; ``sigma_eps`` is a scalar (times I), a (P,) diagonal or (P,P).
+
+    Raises:
+        InvalidInputError: naming ``num_params``, ``c`` or ``sigma_eps`` (with the shape as given).
+    """
+    num_params = integer("num_params", num_params, minimum=1)
+    c_arr = np.asarray(scalar("c", c))
+    if c_arr <= 0:
         raise InvalidInputError("c", f"must be a positive finite scalar, got {c}")
-    sig = np.asarray(sigma_eps, dtype=float)
+    sig = as_finite_array("sigma_eps", sigma_eps)
+    if sig.shape not in ((), (num_params,), (num_params, num_params)):
+        raise InvalidInputError(
+            "sigma_eps", f"expected a scalar, ({num_params},) or ({num_params}, {num_params}) for P = {num_params}, got shape {sig.shape}")
     if sig.ndim == 0:
         sig = sig * np.eye(num_params)
     elif sig.ndim == 1:
         sig = np.diag(sig)
-    if sig.shape != (num_params, num_params):
-        raise InvalidInputError("sigma_eps", f"expected a scalar, ({num_params},) or ({num_params}, {num_params}), got {sig.shape}")
-    if not np.all(np.isfinite(sig)) or not np.allclose(sig, sig.T):
-        raise InvalidInputError("sigma_eps", "must be finite and symmetric")
+    if not np.allclose(sig, sig.T):
+        raise InvalidInputError("sigma_eps", "must be symmetric")
     if np.linalg.eigvalsh(sig)[0] <= 0:
         raise InvalidInputError("sigma_eps", "must be positive definite")
     return SearchParams(c=jnp.asarray(c_arr, jnp.float32), noise_chol=jnp.asarray(np.linalg.cholesky(sig), jnp.float32))
 
 
 class SearchTrace(NamedTuple):
-    """Per-update diagnostics of one run (leading axis: update)."""
+    """Per-update diagnostics of one run (leading axis: update).
 
-    cost: jax.Array  # (U,) cost of the current mean theta, before the update
-    rollout_cost: jax.Array  # (U,) mean cost of the H exploratory rollouts
-    theta: jax.Array  # (U, P) mean theta before each update
+    Attributes:
+        cost: (U,) cost of the current mean theta, before the update.
+        rollout_cost: (U,) mean cost of the H exploratory rollouts (inf/NaN if any is).
+        theta: (U, P) mean theta before each update.
+        num_nonfinite: (U,) int32 number of the H rollouts whose cost was NaN or inf.
+        all_nonfinite: (U,) bool, no rollout was finite: the update kept theta unchanged.
+        ess: (U,) effective sample size of the weights, :math:`1 / \\sum_h w_h^2` (1 = all
+            weight on one rollout, H = uniform; 0 for an all-non-finite update).
+    """
+
+    cost: jax.Array
+    rollout_cost: jax.Array
+    theta: jax.Array
+    num_nonfinite: jax.Array
+    all_nonfinite: jax.Array
+    ess: jax.Array
+
+
+def effective_sample_size(weights: jax.Array) -> jax.Array:
+    """:math:`1/\\sum_h w_h^2` of normalised weights (H,); 0 when every weight is 0."""
+    total = jnp.sum(jnp.square(weights))
+    return jnp.where(total > 0, 1.0 / jnp.where(total > 0, total, 1.0), 0.0)
 
 
 def reward_weights(costs: jax.Array, c, weighting: str = "paper") -> jax.Array:
-    """Normalised weights of eq. 15 (or PI^BB), stable for any cost scale; non-finite costs get 0."""
+    """Normalised weights of eq. 15 (or PI^BB), stable for any cost scale; non-finite costs get 0.
+
+    When no cost is finite every weight is 0 (not NaN), so the update ``theta + w @ eps`` is a no-op.
+    """
     finite = jnp.isfinite(costs)
     safe = jnp.where(finite, costs, jnp.inf)
     lo = jnp.min(safe)
@@ -95,8 +139,8 @@ def reward_weights(costs: jax.Array, c, weighting: str = "paper") -> jax.Array:
     if weighting == "pibb":
         hi = jnp.max(jnp.where(finite, safe, lo))
         shifted = shifted / jnp.maximum(hi - lo, jnp.finfo(costs.dtype).tiny)
-    logits = jnp.where(finite, -c * shifted, -jnp.inf)
-    return jax.nn.softmax(logits)
+    logits = jnp.where(finite, -c * shifted, 0.0)
+    return jnp.where(jnp.any(finite), jax.nn.softmax(logits, where=finite), 0.0)
 
 
 def run_search(
@@ -117,16 +161,75 @@ def run_search(
 
     Returns:
         The final theta (P,) and the per-update trace.
+
+    Raises:
+        InvalidInputError: ``theta0`` not of shape (P,) with P the size of ``params.noise_chol``,
+            or ``batch_cost_fn`` not returning (H + 1,) costs (shape checks, also under jit).
+        NonFiniteError: only when called eagerly (outside jit/vmap), after the run, if more than
+            ``config.max_nonfinite_updates`` updates had no finite rollout.
     """
-    num_params = theta0.shape[-1]
+    if not isinstance(config, SearchConfig):
+        raise InvalidInputError("config", f"must be a SearchConfig, got {type(config).__name__}")
+    theta0 = jnp.asarray(theta0)
+    num_params = params.noise_chol.shape[-1]
+    check_shape("theta0", theta0, (num_params,))
+    if not jnp.issubdtype(theta0.dtype, jnp.floating):
+        theta0 = theta0.astype(jnp.result_type(float))
+    num = config.num_rollouts
 
     def update(theta, key_u):
-        eps = jax.random.normal(key_u, (config.num_rollouts, num_params), theta0.dtype) @ params.noise_chol.T
+        eps = jax.random.normal(key_u, (num, num_params), theta0.dtype) @ params.noise_chol.T.astype(theta0.dtype)
         thetas = jnp.concatenate([theta[None] + eps, theta[None]], axis=0)
-        costs = batch_cost_fn(thetas)
-        weights = reward_weights(costs[:-1], params.c, config.weighting)
-        new_theta = theta + weights @ eps
-        return new_theta, SearchTrace(cost=costs[-1], rollout_cost=jnp.mean(costs[:-1]), theta=theta)
+        costs = check_shape("batch_cost_fn output", batch_cost_fn(thetas), (num + 1,))
+        rollout_costs = costs[:-1]
+        finite = jnp.isfinite(rollout_costs)
+        weights = reward_weights(rollout_costs, params.c, config.weighting)
+        any_finite = jnp.any(finite)
+        new_theta = jnp.where(any_finite, theta + (weights @ eps).astype(theta.dtype), theta)
+        trace = SearchTrace(cost=costs[-1], rollout_cost=jnp.mean(rollout_costs), theta=theta,
+                            num_nonfinite=jnp.sum(~finite).astype(jnp.int32), all_nonfinite=~any_finite,
+                            ess=effective_sample_size(weights))
+        return new_theta, trace
 
     keys = jax.random.split(key, config.num_updates)
-    return jax.lax.scan(update, theta0, keys)
+    theta, trace = jax.lax.scan(update, theta0, keys)
+    if not is_tracer(trace.all_nonfinite):
+        check_trace(trace, config.max_nonfinite_updates)
+    return theta, trace
+
+
+def check_trace(trace: SearchTrace, max_nonfinite_updates: int = 0) -> SearchTrace:
+    """Raise :class:`~jaxhybrid.errors.NonFiniteError` if more than ``max_nonfinite_updates`` updates
+    of a (concrete, possibly chunked and concatenated) trace had no finite rollout."""
+    flags = np.asarray(trace.all_nonfinite).reshape(-1)
+    bad = int(flags.sum())
+    if bad > max_nonfinite_updates:
+        first = int(np.flatnonzero(flags)[0])
+        raise NonFiniteError(
+            f"run_search: {bad} of {flags.size} updates had no finite rollout cost (first: update {first}); "
+            f"theta was kept unchanged there, but the cost function returns NaN/inf for the whole population "
+            f"(limit max_nonfinite_updates={max_nonfinite_updates}). Check batch_cost_fn at theta0.")
+    return trace
+
+
+_run_jit = jax.jit(run_search, static_argnums=(1, 4))
+
+
+def run_search_checked(key, batch_cost_fn, theta0, params: SearchParams, config: SearchConfig
+                       ) -> tuple[jax.Array, SearchTrace]:
+    """:func:`run_search` after eager validation, jitted, then :func:`check_trace` on the result.
+
+    Raises:
+        InvalidInputError: a non-finite or wrongly sized ``theta0`` (the message names it and gives
+            the expected and actual shapes), a bad ``config``.
+        NonFiniteError: more than ``config.max_nonfinite_updates`` updates had no finite rollout.
+    """
+    if not isinstance(config, SearchConfig):
+        raise InvalidInputError("config", f"must be a SearchConfig, got {type(config).__name__}")
+    if not isinstance(params, SearchParams):
+        raise InvalidInputError("params", f"must be SearchParams (make_search_params), got {type(params).__name__}")
+    num_params = params.noise_chol.shape[-1]
+    theta0 = as_finite_array("theta0", theta0, shape=(num_params,))
+    theta, trace = _run_jit(key, batch_cost_fn, jnp.asarray(theta0, jnp.result_type(float)), params, config)
+    check_trace(trace, config.max_nonfinite_updates)
+    return theta, trace
