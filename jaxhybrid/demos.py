@@ -1,22 +1,49 @@
-"""Demonstrations in task (Cartesian) and joint space: validation, resampling and file formats.
+"""Demonstrations in task (Cartesian) and joint space: loading, validation, time normalisation.
 
 All functions here are eager, host-side data preparation (NumPy, float64); the resulting arrays
-are handed to the jitted core.
+are handed to the jitted core. Every check runs here, before anything is compiled.
 
-Resampling: every demonstration is linearly interpolated onto ``num_steps`` points equally spaced
-in its own normalised time :math:`u = (t - t_0)/(t_{end} - t_0) \\in [0, 1]`; the returned time
-stamps are :math:`t_0 + u (t_{end} - t_0)` (seconds).
+Loading a demonstration set
+---------------------------
+:func:`load_demos` reads a set described by a :class:`DemoSource` (plain settings, the same ones
+as the ``demos`` configuration group): npz, CSV (one file per demonstration) or HDF5 (one group
+per demonstration), with a key mapping that says where the time stamps, joints and Cartesian
+positions are stored (:mod:`jaxhybrid.demo_files` documents the key syntax and the plain HDF5
+layout written by :func:`save_hdf5`). The Cartesian demonstrations are either read from the file
+or computed from the joints through the robot's forward kinematics (``cartesian="fk"``).
 
-File formats:
+Time stamps: the file's own stamps are used (real recordings arrive with jitter and gaps), shifted
+so that every demonstration starts at t = 0. Without a time key, ``dt`` gives a uniform grid.
+
+Resampling and time normalisation: with ``num_steps = N`` every demonstration is linearly
+interpolated (in time, on its own stamps) onto N points equally spaced between its first and
+last sample. *Time normalisation* then maps each demonstration linearly onto the common interval
+[0, ``duration``]: sample n of every demonstration gets the time ``n * duration / (N - 1)``.
+This is a linear (uniform) time normalisation, not dynamic time warping: a demonstration that
+is slow at the start and fast at the end keeps that profile. The values are the same with and
+without normalisation; only the time stamps change (with normalisation off, demonstration i keeps
+its own duration T_i: ``n * T_i / (N - 1)``). ``time_normalisation="auto"`` (the default) turns it
+on when the recorded durations differ by more than 1 % (max / min > 1.01). With normalisation
+off and durations that differ by more than 20 % (max / min > 1.2), a ``UserWarning`` says so.
+:attr:`Demonstrations.durations` always holds the recorded durations.
+
+Lower-level functions (kept from earlier versions): :func:`make_demonstrations` (arrays in,
+resampled on each demonstration's own time, time stamps not shifted), :func:`resample`, and the
+npz/CSV readers and writers:
 
 * **npz** (:func:`save_npz` / :func:`load_npz`): keys ``time`` (M, N), ``cartesian`` (M, N, C) and
-  ``joints`` (M, N, D). Demonstrations of different lengths may instead be stored as per-demo keys
-  ``time_0, cartesian_0, joints_0, time_1, ...`` (then ``num_steps`` is needed when loading).
+  ``joints`` (M, N, D), optionally ``names`` (M,) and ``durations`` (M,). Demonstrations of
+  different lengths may instead be stored as per-demo keys ``time_0, cartesian_0, joints_0,
+  time_1, ...`` (then ``num_steps`` is needed when loading).
 * **CSV** (:func:`save_csv` / :func:`load_csv`): one file per demonstration, comma-separated, one
-  header row then one row per sample. The first column is the time ``t`` in seconds; columns named
-  ``q0, q1, ...`` (``q`` + integer) are the joint values, ordered by that integer; every other
-  column is a Cartesian coordinate, in file order (e.g. ``t,x,y,z,q0,...,q6``). All files must have
-  the same columns. :func:`save_csv` writes ``t,c0..c{C-1},q0..q{D-1}``.
+  header row then one row per sample. The time column is ``t`` (configurable); by default
+  columns named ``q0, q1, ...`` (``q`` + integer) are the joint values, ordered by that integer,
+  and every other column is a Cartesian coordinate, in file order (e.g. ``t,x,y,z,q0,...,q6``).
+  Columns can instead be chosen by name, and mapped to joint names. :func:`save_csv` writes
+  ``t,c0..c{C-1},q0..q{D-1}``.
+
+All writers write atomically (a temporary file in the same folder, then ``os.replace``), so a
+failed write never leaves a half-written file.
 
 Examples:
     >>> import numpy as np
@@ -24,23 +51,48 @@ Examples:
     >>> t = [np.linspace(0, 1, 5), np.linspace(0, 2, 7)]
     >>> demos = make_demonstrations(t, [np.zeros((5, 3)), np.zeros((7, 3))],
     ...                             [np.zeros((5, 2)), np.zeros((7, 2))], num_steps=10)
-    >>> demos.cartesian.shape, demos.joints.shape
-    ((2, 10, 3), (2, 10, 2))
+    >>> demos.cartesian.shape, demos.joints.shape, demos.durations
+    ((2, 10, 3), (2, 10, 2), array([1., 2.]))
 """
 
 from __future__ import annotations
 
-import csv
-import re
+import dataclasses
+import warnings
+from collections.abc import Mapping
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Dict, NamedTuple, Optional, Tuple
 
 import numpy as np
 
+from jaxhybrid import demo_files as _files
 from jaxhybrid._validate import as_finite_array
+from jaxhybrid.demo_files import atomic_write, natural_key, resolve_path, save_hdf5
 from jaxhybrid.errors import InvalidInputError
 
-_JOINT_COLUMN = re.compile(r"^q(\d+)$")
+__all__ = [
+    "Demonstrations",
+    "DemoSource",
+    "load_demos",
+    "fk_positions",
+    "make_demonstrations",
+    "resample",
+    "load_npz",
+    "save_npz",
+    "load_csv",
+    "save_csv",
+    "save_hdf5",
+    "resolve_path",
+    "NORMALISE_ABOVE",
+    "WARN_ABOVE",
+]
+
+NORMALISE_ABOVE = 1.01
+"""``time_normalisation="auto"`` turns normalisation on when max/min recorded duration exceeds this."""
+WARN_ABOVE = 1.2
+"""With normalisation off, a warning is emitted when max/min recorded duration exceeds this."""
+
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 class Demonstrations(NamedTuple):
@@ -50,11 +102,110 @@ class Demonstrations(NamedTuple):
         time: (M, N) time stamps, seconds.
         cartesian: (M, N, C) task-space positions.
         joints: (M, N, D) joint positions.
+        names: one name per demonstration (``()`` when built positionally without names).
+        durations: (M,) recorded duration of each demonstration in seconds, before any time
+            normalisation (``None`` when unknown).
     """
 
     time: np.ndarray
     cartesian: np.ndarray
     joints: np.ndarray
+    names: tuple = ()
+    durations: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoSource:
+    """Where a demonstration set is stored and how to prepare it (plain settings, YAML-friendly).
+
+    Attributes:
+        path: a file, a directory (every file of the format in it; one demo per CSV file) or a
+            glob pattern; ``pkg://package/relative/path`` names a file shipped inside a package.
+        format: ``"auto"`` (from the suffix), ``"npz"``, ``"csv"`` or ``"hdf5"``.
+        group: HDF5 group holding one sub-group per demonstration (``""`` = the root), e.g.
+            ``"participants"`` or ``"data"``.
+        include: names of the demonstrations to keep, in this order (default: all, sorted
+            naturally). With several files, names are ``<file stem>/<demo>`` when they collide.
+        keys: field -> key, for ``time``, ``joints`` and ``cartesian`` (syntax in
+            :mod:`jaxhybrid.demo_files`, e.g. ``{"time": "states[0]", "joints": "states[1:8]"}``).
+            Defaults: HDF5 ``t``/``q``/``x``; npz ``time``/``joints``/``cartesian``; CSV ``t``,
+            the ``q0, q1, ...`` columns, and every other column. An empty key means "absent".
+        joint_columns: optional mapping file column -> robot joint name. A column is a name (CSV
+            header, or an entry of the HDF5 ``joint_names`` attribute) or a position (int)
+            within the selected joint columns; for CSV without ``keys.joints`` the mapping's own
+            columns are the joint columns. The joints are reordered to ``robot.joint_names``
+            (every robot joint must be mapped); without a robot, to the mapping's order.
+        cartesian: ``"file"`` (read it with ``keys.cartesian``) or ``"fk"`` (the robot's forward
+            kinematics of the joints, after resampling, so both spaces agree exactly).
+        dt: sample period in s, used when there is no time key.
+        num_steps: resample every demonstration to this many samples; ``None`` keeps the recorded
+            samples (all demonstrations must then have the same length).
+        time_normalisation: ``"auto"``, ``True`` or ``False`` (see the module docstring).
+        duration: common duration in s after normalisation (default: the mean recorded duration).
+        min_demos: fewer demonstrations than this is an error.
+    """
+
+    path: str = ""
+    format: str = "auto"
+    group: str = ""
+    include: Tuple[str, ...] = ()
+    keys: Dict[str, Any] = dataclasses.field(default_factory=dict)
+    joint_columns: Dict[Any, str] = dataclasses.field(default_factory=dict)
+    cartesian: str = "file"
+    dt: Optional[float] = None
+    num_steps: Optional[int] = None
+    time_normalisation: Any = "auto"
+    duration: Optional[float] = None
+    min_demos: int = 1
+
+    @classmethod
+    def from_dict(cls, settings) -> DemoSource:
+        """Build from a mapping (e.g. an OmegaConf ``DictConfig``); lists become tuples.
+
+        Raises:
+            InvalidInputError: an unknown setting (the message lists the valid ones).
+        """
+        valid = {f.name for f in dataclasses.fields(cls)}
+        plain = _plain(settings)
+        if not isinstance(plain, dict):
+            raise InvalidInputError("demos", f"expected a mapping of settings, got {type(settings).__name__}")
+        unknown = sorted(set(plain) - valid)
+        if unknown:
+            raise InvalidInputError(f"demos.{unknown[0]}", f"unknown setting; valid ones: {', '.join(sorted(valid))}")
+        if plain.get("include") is not None:
+            plain["include"] = tuple(str(n) for n in plain["include"])
+        for name in ("keys", "joint_columns"):
+            if name in plain and plain[name] is None:
+                plain[name] = {}
+        if plain.get("path") is not None:
+            plain["path"] = str(plain["path"])
+        return cls(**plain)
+
+    def replace(self, **changes) -> DemoSource:
+        """A copy with some settings changed."""
+        return dataclasses.replace(self, **changes)
+
+
+def _plain(value):
+    """Convert OmegaConf containers / lists to plain dicts and tuples."""
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+    except ImportError:  # pragma: no cover - omegaconf is optional
+        pass
+    else:
+        if isinstance(value, (DictConfig, ListConfig)):
+            value = OmegaConf.to_container(value, resolve=True)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# array-level helpers (kept API)
 
 
 def _check_num_steps(num_steps) -> int:
@@ -70,6 +221,12 @@ def _check_time(field: str, time) -> np.ndarray:
     if np.any(np.diff(t) <= 0):
         raise InvalidInputError(field, f"time stamps must be strictly increasing (first bad index {int(np.argmax(np.diff(t) <= 0)) + 1})")
     return t
+
+
+def _interp_columns(u_new: np.ndarray, u: np.ndarray, values: np.ndarray) -> np.ndarray:
+    cols = values.reshape(u.size, -1)
+    out = np.stack([np.interp(u_new, u, cols[:, j]) for j in range(cols.shape[1])], axis=-1)
+    return out.reshape((u_new.size,) + values.shape[1:])
 
 
 def resample(time, values, num_steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -93,9 +250,7 @@ def resample(time, values, num_steps: int) -> tuple[np.ndarray, np.ndarray]:
     n = _check_num_steps(num_steps)
     u_new = np.linspace(0.0, 1.0, n)
     u = (t - t[0]) / (t[-1] - t[0])
-    cols = v.reshape(t.size, -1)
-    out = np.stack([np.interp(u_new, u, cols[:, j]) for j in range(cols.shape[1])], axis=-1)
-    return t[0] + u_new * (t[-1] - t[0]), out.reshape((n,) + v.shape[1:])
+    return t[0] + u_new * (t[-1] - t[0]), _interp_columns(u_new, u, v)
 
 
 def _as_list(field: str, seq) -> list:
@@ -108,17 +263,32 @@ def _as_list(field: str, seq) -> list:
         raise InvalidInputError(field, f"must be a sequence of per-demonstration arrays, got {type(seq).__name__}") from None
 
 
-def make_demonstrations(times, cartesian, joints, num_steps: int | None = None) -> Demonstrations:
+def _check_names(names, m: int) -> tuple[str, ...]:
+    if names is None:
+        return tuple(f"demo_{i:03d}" for i in range(m))
+    names = tuple(str(n) for n in names)
+    if len(names) != m:
+        raise InvalidInputError("names", f"has {len(names)} entries for {m} demonstrations")
+    if len(set(names)) != m:
+        raise InvalidInputError("names", f"names must be distinct, got {list(names)}")
+    return names
+
+
+def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, names=None) -> Demonstrations:
     """Validate demonstrations given in both spaces and resample them to a common length.
+
+    Each demonstration is resampled on its own time (stamps are not shifted, durations are kept:
+    no time normalisation; :func:`load_demos` does that).
 
     Args:
         times: M time-stamp vectors (L_i,), as a list or an (M, L) array.
         cartesian: M arrays (L_i, C).
         joints: M arrays (L_i, D).
         num_steps: common length N; ``None`` keeps the recorded samples (all L_i must then be equal).
+        names: M distinct demonstration names (default ``demo_000, demo_001, ...``).
 
     Returns:
-        The :class:`Demonstrations`.
+        The :class:`Demonstrations` (``durations`` = last minus first time stamp).
 
     Raises:
         InvalidInputError: naming the offending field (e.g. ``cartesian[2]``).
@@ -130,6 +300,7 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None) 
     for name, lst in (("cartesian", c_list), ("joints", q_list)):
         if len(lst) != m:
             raise InvalidInputError(name, f"has {len(lst)} demonstrations but times has {m}")
+    names = _check_names(names, m)
     if num_steps is not None:
         num_steps = _check_num_steps(num_steps)
     ts, cs, qs = [], [], []
@@ -147,18 +318,39 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None) 
     if num_steps is None:
         if len(lengths) > 1:
             raise InvalidInputError("num_steps", f"demonstrations have different lengths {sorted(lengths)}; give num_steps to resample")
-        return Demonstrations(np.stack(ts), np.stack(cs), np.stack(qs))
+        time = np.stack(ts)
+        return Demonstrations(time, np.stack(cs), np.stack(qs), names, time[:, -1] - time[:, 0])
     out_t, out_c, out_q = [], [], []
     for t, c, q in zip(ts, cs, qs):
         nt, nc = resample(t, c, num_steps)
         _, nq = resample(t, q, num_steps)
         out_t.append(nt), out_c.append(nc), out_q.append(nq)
-    return Demonstrations(np.stack(out_t), np.stack(out_c), np.stack(out_q))
+    time = np.stack(out_t)
+    return Demonstrations(time, np.stack(out_c), np.stack(out_q), names, time[:, -1] - time[:, 0])
 
 
-def save_npz(demos: Demonstrations, path) -> None:
-    """Write demonstrations to ``path`` (keys ``time``, ``cartesian``, ``joints``)."""
-    np.savez(path, time=np.asarray(demos.time), cartesian=np.asarray(demos.cartesian), joints=np.asarray(demos.joints))
+# ---------------------------------------------------------------------------------------------
+# npz and CSV (kept API)
+
+
+def save_npz(demos: Demonstrations, path) -> Path:
+    """Write demonstrations to ``path`` (keys ``time``, ``cartesian``, ``joints``, ``names``, ``durations``).
+
+    ``.npz`` is appended when missing. The write is atomic. Returns the path written.
+    """
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    arrays = {"time": np.asarray(demos.time), "cartesian": np.asarray(demos.cartesian), "joints": np.asarray(demos.joints)}
+    names = tuple(getattr(demos, "names", ()) or ())
+    if names:
+        arrays["names"] = np.array([str(n) for n in names], dtype=str)
+    if getattr(demos, "durations", None) is not None:
+        arrays["durations"] = np.asarray(demos.durations, dtype=np.float64)
+    with atomic_write(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    return path
 
 
 def load_npz(path, num_steps: int | None = None) -> Demonstrations:
@@ -169,12 +361,19 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
     """
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except Exception as exc:
         raise InvalidInputError("path", f"cannot read {path} as npz ({exc})") from None
+    if not hasattr(data, "files"):
+        raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
     with data:
         keys = set(data.files)
         if {"time", "cartesian", "joints"} <= keys:
-            return make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps)
+            names = [str(n) for n in data["names"]] if "names" in keys else None
+            demos = make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps, names=names)
+            if "durations" in keys:
+                durations = as_finite_array("durations", data["durations"], shape=(demos.time.shape[0],))
+                demos = demos._replace(durations=durations)
+            return demos
         m = 0
         while f"time_{m}" in keys:
             m += 1
@@ -193,7 +392,7 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
 
 
 def save_csv(demos: Demonstrations, directory, prefix: str = "demo") -> list[Path]:
-    """Write one CSV per demonstration (``{prefix}_{i:03d}.csv``); returns the paths."""
+    """Write one CSV per demonstration (``{prefix}_{i:03d}.csv``, each atomically); returns the paths."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     c, d = demos.cartesian.shape[-1], demos.joints.shape[-1]
@@ -202,34 +401,25 @@ def save_csv(demos: Demonstrations, directory, prefix: str = "demo") -> list[Pat
     for i in range(demos.time.shape[0]):
         rows = np.concatenate([np.asarray(demos.time[i])[:, None], demos.cartesian[i], demos.joints[i]], axis=1)
         path = directory / f"{prefix}_{i:03d}.csv"
-        np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+        with atomic_write(path) as tmp:
+            np.savetxt(tmp, rows, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
         paths.append(path)
     return paths
 
 
-def _read_csv(field: str, path) -> tuple[list[str], np.ndarray]:
-    try:
-        with open(path, newline="") as fh:
-            header = [h.strip() for h in next(csv.reader(fh))]
-    except (OSError, StopIteration) as exc:
-        raise InvalidInputError(field, f"cannot read a header row from {path} ({exc!r})") from None
-    if not header or header[0] != "t":
-        raise InvalidInputError(field, f"{path}: the first column must be 't', got header {header}")
-    try:
-        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise InvalidInputError(field, f"{path}: {exc}") from None
-    if rows.shape[1] != len(header):
-        raise InvalidInputError(field, f"{path}: {rows.shape[1]} values per row but {len(header)} header names")
-    return header, rows
-
-
-def load_csv(paths, num_steps: int | None = None) -> Demonstrations:
+def load_csv(paths, num_steps: int | None = None, *, time_column: str = "t", joint_columns=None,
+             cartesian_columns=None, joint_names=None) -> Demonstrations:
     """Read one CSV file per demonstration (format in the module docstring).
 
     Args:
-        paths: list of file paths (in demonstration order).
+        paths: list of file paths (in demonstration order); the names are the file stems.
         num_steps: common length N, needed if the files have different lengths.
+        time_column: name of the time column (seconds).
+        joint_columns: the joint columns: a sequence of column names (in joint order) or a
+            mapping column name -> joint name (ordered as ``joint_names`` when given, else in
+            mapping order). Default: the ``q0, q1, ...`` columns.
+        cartesian_columns: sequence of Cartesian column names (default: every other column).
+        joint_names: joint order for a ``joint_columns`` mapping (e.g. ``robot.joint_names``).
 
     Raises:
         InvalidInputError: naming the offending field (``paths[i]`` for file problems).
@@ -237,19 +427,319 @@ def load_csv(paths, num_steps: int | None = None) -> Demonstrations:
     paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
     if not paths:
         raise InvalidInputError("paths", "no files given")
+    keys: dict = {"time": time_column}
+    if isinstance(joint_columns, Mapping):
+        mapping = {str(k): str(v) for k, v in joint_columns.items()}
+        if joint_names is not None:
+            missing = [n for n in joint_names if n not in mapping.values()]
+            if missing:
+                raise InvalidInputError("joint_columns", f"joints {missing} are not mapped; mapping: {mapping}")
+            inverse = {v: k for k, v in mapping.items()}
+            keys["joints"] = tuple(inverse[n] for n in joint_names)
+        else:
+            keys["joints"] = tuple(mapping)
+    elif joint_columns is not None:
+        keys["joints"] = tuple(str(k) for k in joint_columns)
+    if cartesian_columns is not None:
+        keys["cartesian"] = tuple(str(k) for k in cartesian_columns)
     times, carts, joints, header0 = [], [], [], None
     for i, path in enumerate(paths):
-        header, rows = _read_csv(f"paths[{i}]", path)
-        if header0 is None:
-            header0 = header
-        elif header != header0:
-            raise InvalidInputError(f"paths[{i}]", f"{path}: columns {header} differ from those of paths[0] {header0}")
-        joint_cols = sorted(
-            ((int(mt.group(1)), j) for j, h in enumerate(header) if (mt := _JOINT_COLUMN.match(h))), key=lambda p: p[0]
-        )
-        if not joint_cols:
-            raise InvalidInputError(f"paths[{i}]", f"{path}: no joint columns q0, q1, ... in header {header}")
-        joint_idx = [j for _, j in joint_cols]
-        cart_idx = [j for j in range(1, len(header)) if j not in joint_idx]
-        times.append(rows[:, 0]), carts.append(rows[:, cart_idx]), joints.append(rows[:, joint_idx])
-    return make_demonstrations(times, carts, joints, num_steps)
+        path = Path(path)
+        try:
+            header, _ = _files.read_csv_table(f"paths[{i}]", path)
+            if header0 is None:
+                header0 = header
+            elif header != header0:
+                raise InvalidInputError(f"paths[{i}]", f"{path}: columns {header} differ from those of paths[0] {header0}")
+            (raw,) = _files.read_csv([path], keys, want_cartesian=True, need_time=True, joint_columns={})
+        except InvalidInputError as exc:
+            if exc.field.startswith("paths["):
+                raise
+            raise InvalidInputError(f"paths[{i}]", str(exc)) from None
+        times.append(raw.time), carts.append(raw.cartesian), joints.append(raw.joints)
+    return make_demonstrations(times, carts, joints, num_steps, names=[Path(p).stem for p in paths])
+
+
+# ---------------------------------------------------------------------------------------------
+# load_demos
+
+
+def _check_values(field: str, raw, what: str, arr: np.ndarray, ndim: int) -> np.ndarray:
+    where = f"{raw.file} demo {raw.name!r}"
+    if arr.ndim == 1 and ndim == 2:
+        arr = arr[:, None]
+    if arr.ndim != ndim:
+        raise InvalidInputError(field, f"{where}: {what} must have {ndim} dimension(s) (samples{', columns' if ndim == 2 else ''}), got shape {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        col = f", column {int(idx[1])}" if arr.ndim == 2 else ""
+        raise InvalidInputError(field, f"{where}: {what} has {int(bad.sum())} NaN/inf value(s); first at row {int(idx[0])}{col} (value {arr[tuple(idx)]})")
+    big = np.abs(arr) > _FLOAT32_MAX
+    if big.any():
+        idx = np.argwhere(big)[0]
+        col = f", column {int(idx[1])}" if arr.ndim == 2 else ""
+        raise InvalidInputError(field, f"{where}: {what} exceeds the float32 range (|x| > {_FLOAT32_MAX:.3g}) at row {int(idx[0])}{col} (value {arr[tuple(idx)]:.6g})")
+    return arr
+
+
+def _source_of(source) -> DemoSource:
+    if isinstance(source, DemoSource):
+        return source
+    if isinstance(source, (str, Path)):
+        return DemoSource(path=str(source))
+    if isinstance(source, Mapping) or hasattr(source, "keys"):
+        return DemoSource.from_dict(source)
+    raise InvalidInputError("source", f"expected a DemoSource, a mapping of its settings or a path, got {type(source).__name__}")
+
+
+def _normalisation_flag(value):
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    text = str(value).strip().lower()
+    if text == "auto":
+        return "auto"
+    if text in ("true", "on", "yes", "1"):
+        return True
+    if text in ("false", "off", "no", "0", "none"):
+        return False
+    raise InvalidInputError("time_normalisation", f"must be 'auto', true or false, got {value!r}")
+
+
+def _check_settings(src: DemoSource) -> None:
+    if src.format not in ("auto", "npz", "csv", "hdf5"):
+        raise InvalidInputError("format", f"must be one of auto, npz, csv, hdf5; got {src.format!r}")
+    if src.cartesian not in ("file", "fk"):
+        raise InvalidInputError("cartesian", f"must be 'file' or 'fk', got {src.cartesian!r}")
+    if src.num_steps is not None:
+        _check_num_steps(src.num_steps)
+    for name in ("dt", "duration"):
+        val = getattr(src, name)
+        if val is None:
+            continue
+        try:
+            ok = not isinstance(val, bool) and np.isfinite(float(val)) and float(val) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InvalidInputError(name, f"must be a positive number of seconds, got {val!r}")
+    if not isinstance(src.keys, Mapping):
+        raise InvalidInputError("keys", f"must be a mapping field -> key, got {type(src.keys).__name__}")
+    unknown = sorted(set(src.keys) - {"time", "joints", "cartesian"})
+    if unknown:
+        raise InvalidInputError(f"keys.{unknown[0]}", "unknown field; the fields are time, joints, cartesian")
+    if not isinstance(src.joint_columns, Mapping):
+        raise InvalidInputError("joint_columns", f"must be a mapping column -> joint name, got {type(src.joint_columns).__name__}")
+    if isinstance(src.min_demos, bool) or not isinstance(src.min_demos, (int, np.integer)) or src.min_demos < 1:
+        raise InvalidInputError("min_demos", f"must be a positive integer, got {src.min_demos!r}")
+    if isinstance(src.include, str):
+        raise InvalidInputError("include", f"must be a list of demo names, got the string {src.include!r}")
+    _normalisation_flag(src.time_normalisation)
+
+
+def _read_raw(src: DemoSource) -> list:
+    suffixes = {"npz": (".npz",), "csv": (".csv", ".txt"), "hdf5": _files.HDF5_SUFFIXES}
+    want_x = src.cartesian == "file"
+    need_time = src.dt is None
+    fmt = src.format
+    paths = _files.expand_paths(src.path, suffixes.get(fmt))
+    formats = [fmt if fmt != "auto" else _files.detect_format(p) for p in paths]
+    if len(set(formats)) > 1:
+        raise InvalidInputError("format", f"{src.path}: files of several formats {sorted(set(formats))}; set format")
+    fmt = formats[0]
+    keys = dict(src.keys)
+    if fmt == "csv":
+        return _files.read_csv(paths, keys, want_x, need_time, dict(src.joint_columns))
+    per_file = []
+    for p in paths:
+        if fmt == "hdf5":
+            per_file.append(_files.read_hdf5(p, src.group, keys, want_x, need_time))
+        else:
+            per_file.append(_files.read_npz(p, keys, want_x, need_time))
+    if len(paths) > 1:
+        counts: dict = {}
+        for raws in per_file:
+            for r in raws:
+                counts[r.name] = counts.get(r.name, 0) + 1
+        for p, raws in zip(paths, per_file):
+            for r in raws:
+                if counts[r.name] > 1:
+                    r.name = f"{p.stem}/{r.name}"
+    return [r for raws in per_file for r in raws]
+
+
+def _map_joints(raws: list, src: DemoSource, robot) -> None:
+    mapping = dict(src.joint_columns)
+    robot_names = tuple(robot.joint_names) if robot is not None else None
+    for r in raws:
+        where = f"{r.file} demo {r.name!r}"
+        ncol = r.joints.shape[1]
+        labels = tuple(str(lbl) for lbl in r.joint_labels)
+        if mapping:
+            if robot_names is not None:
+                unknown = sorted({str(v) for v in mapping.values()} - set(robot_names))
+                if unknown:
+                    raise InvalidInputError("joint_columns", f"{where}: {unknown} are not joints of robot {robot.name!r}; its joints: {', '.join(robot_names)}")
+                order = robot_names
+            else:
+                order = tuple(str(v) for v in mapping.values())
+            inverse: dict = {}
+            for col, joint in mapping.items():
+                if str(joint) in inverse:
+                    raise InvalidInputError("joint_columns", f"joint {joint!r} is mapped twice")
+                inverse[str(joint)] = col
+            missing = [n for n in order if n not in inverse]
+            if missing:
+                raise InvalidInputError("joint_columns", f"{where}: robot joints {missing} are not mapped (mapping: {mapping})")
+            idx = []
+            for n in order:
+                col = inverse[n]
+                if str(col) in labels:
+                    idx.append(labels.index(str(col)))
+                    continue
+                try:
+                    pos = int(col)
+                except (TypeError, ValueError):
+                    shown = ", ".join(labels) or f"positions 0..{ncol - 1}"
+                    raise InvalidInputError("joint_columns", f"{where}: no joint column {col!r}; the joint columns are: {shown}") from None
+                if not 0 <= pos < ncol:
+                    raise InvalidInputError("joint_columns", f"{where}: column position {pos} out of range, the joints key selects {ncol} columns")
+                idx.append(pos)
+            r.joints = r.joints[:, idx]
+            r.joint_labels = tuple(order)
+        elif (robot_names is not None and len(labels) == len(robot_names) and set(labels) == set(robot_names)
+              and labels != robot_names):
+            r.joints = r.joints[:, [labels.index(n) for n in robot_names]]
+            r.joint_labels = robot_names
+        if robot_names is not None and r.joints.shape[1] != len(robot_names):
+            key = src.keys.get("joints", "(default)")
+            raise InvalidInputError("keys.joints", f"{where}: {r.joints.shape[1]} joint columns (key {key!r}) but robot {robot.name!r} has {len(robot_names)} joints ({', '.join(robot_names)})")
+
+
+def fk_positions(robot, joints) -> np.ndarray:
+    """(..., 3) end-effector positions of ``robot`` at the joint vectors ``joints`` (..., D).
+
+    MuJoCo C forward kinematics (``mj_kinematics``), float64, on the host: no JAX compile.
+    """
+    import mujoco
+
+    q = np.asarray(joints, dtype=np.float64)
+    flat = q.reshape(-1, q.shape[-1])
+    if flat.shape[1] != robot.num_dofs:
+        raise InvalidInputError("joints", f"has {flat.shape[1]} columns but robot {robot.name!r} has {robot.num_dofs} joints")
+    m = robot.model
+    d = mujoco.MjData(m)
+    qpos = np.array(robot.qpos_held, dtype=np.float64)
+    adr = list(robot.qpos_adr)
+    out = np.empty((flat.shape[0], 3))
+    xpos = d.site_xpos if robot.ee_kind == "site" else d.xpos
+    for i, qi in enumerate(flat):
+        qpos[adr] = qi
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(m, d)
+        out[i] = xpos[robot.ee_id]
+    return out.reshape(q.shape[:-1] + (3,))
+
+
+def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstrations:
+    """Load, validate, time-normalise and resample a demonstration set.
+
+    Args:
+        source: a :class:`DemoSource` (or a mapping of its settings, or just a path).
+        robot: a :class:`jaxhybrid.robot.Robot`; needed for ``cartesian="fk"``; orders the joints
+            for ``joint_columns`` (or by the file's joint names); when given, the joint count is
+            checked against it.
+        min_demos: overrides ``source.min_demos``.
+
+    Returns:
+        The :class:`Demonstrations`, with ``names`` and the recorded ``durations``; every time
+        row starts at 0.
+
+    Raises:
+        InvalidInputError: naming the file and the setting / key: missing or damaged file,
+            missing key (the message lists those that exist), joint count that disagrees with
+            the robot, too few demonstrations, NaN/inf or values beyond float32 (naming demo,
+            row and column), time stamps that do not increase.
+
+    Warns:
+        UserWarning: time normalisation off while the durations differ by more than 20 %.
+    """
+    src = _source_of(source)
+    _check_settings(src)
+    need = int(min_demos if min_demos is not None else src.min_demos)
+    if src.cartesian == "fk" and robot is None:
+        raise InvalidInputError("cartesian", f"{src.path}: cartesian='fk' needs the robot (load_demos(source, robot))")
+    raws = _read_raw(src)
+    raws.sort(key=lambda r: natural_key(r.name))
+    available = [r.name for r in raws]
+    if len(set(available)) != len(available):
+        raise InvalidInputError("path", f"{src.path}: demonstration names repeat: {available}")
+    if src.include:
+        by_name = {r.name: r for r in raws}
+        missing = [n for n in src.include if n not in by_name]
+        if missing:
+            raise InvalidInputError("include", f"{src.path}: no demonstration(s) {missing}; available: {', '.join(available)}")
+        if len(set(src.include)) != len(src.include):
+            raise InvalidInputError("include", f"names repeat: {list(src.include)}")
+        raws = [by_name[n] for n in src.include]
+    if len(raws) < need:
+        field = "include" if src.include else "path"
+        raise InvalidInputError(field, f"{src.path}: {len(raws)} demonstration(s), at least {need} needed (min_demos)")
+
+    for r in raws:
+        where = f"{r.file} demo {r.name!r}"
+        r.joints = _check_values("keys.joints", r, "joints", r.joints, 2)
+        if r.cartesian is not None:
+            r.cartesian = _check_values("keys.cartesian", r, "cartesian", r.cartesian, 2)
+        n = r.joints.shape[0]
+        if r.time is None:
+            if src.dt is None:
+                raise InvalidInputError("keys.time", f"{where}: no time stamps (give keys.time or dt)")
+            r.time = np.arange(n, dtype=np.float64) * float(src.dt)
+        r.time = _check_values("keys.time", r, "time", r.time, 1)
+        for what, arr in (("time", r.time), ("cartesian", r.cartesian)):
+            if arr is not None and arr.shape[0] != n:
+                raise InvalidInputError(f"keys.{what}", f"{where}: {arr.shape[0]} {what} samples but {n} joint samples")
+        if n < 3:
+            raise InvalidInputError("keys.joints", f"{where}: needs at least 3 samples, got {n}")
+        step = np.diff(r.time)
+        if np.any(step <= 0):
+            row = int(np.argmax(step <= 0)) + 1
+            raise InvalidInputError("keys.time", f"{where}: time stamps must increase strictly; row {row} ({r.time[row]!r}) follows {r.time[row - 1]!r}")
+    for what in ("joints", "cartesian"):
+        widths = {r.name: getattr(r, what).shape[1] for r in raws if getattr(r, what) is not None}
+        if len(set(widths.values())) > 1:
+            raise InvalidInputError(f"keys.{what}", f"{src.path}: demonstrations have different numbers of {what} columns: {widths}")
+    _map_joints(raws, src, robot)
+
+    spans = np.array([r.time[-1] - r.time[0] for r in raws])
+    recorded = np.array([r.duration if r.duration is not None else s for r, s in zip(raws, spans)])
+    flag = _normalisation_flag(src.time_normalisation)
+    ratio = float(spans.max() / spans.min())
+    normalise = ratio > NORMALISE_ABOVE if flag == "auto" else flag
+    if not normalise and ratio > WARN_ABOVE:
+        warnings.warn(
+            f"{src.path}: demonstration durations differ by more than {100 * (WARN_ABOVE - 1):.0f} % "
+            f"({spans.min():.4g} s to {spans.max():.4g} s) and time normalisation is off",
+            UserWarning, stacklevel=2)
+    duration = float(src.duration) if src.duration is not None else float(spans.mean())
+    lengths = {r.joints.shape[0] for r in raws}
+    n_out = src.num_steps
+    if n_out is None and (normalise or len(lengths) > 1):
+        if len(lengths) > 1:
+            raise InvalidInputError("num_steps", f"{src.path}: demonstrations have different lengths ({min(lengths)} to {max(lengths)} samples); set num_steps to resample")
+        n_out = next(iter(lengths))
+    times, joints, carts = [], [], []
+    for r, span in zip(raws, spans):
+        t = r.time - r.time[0]
+        if n_out is None:  # keep the recorded samples
+            times.append(t), joints.append(r.joints), carts.append(r.cartesian)
+            continue
+        u_new = np.linspace(0.0, 1.0, int(n_out))
+        u = t / span
+        times.append(u_new * (duration if normalise else span))
+        joints.append(_interp_columns(u_new, u, r.joints))
+        carts.append(None if r.cartesian is None else _interp_columns(u_new, u, r.cartesian))
+    joints_arr = np.stack(joints)
+    cart_arr = fk_positions(robot, joints_arr) if src.cartesian == "fk" else np.stack(carts)
+    return Demonstrations(np.stack(times), cart_arr, joints_arr, tuple(r.name for r in raws), recorded)

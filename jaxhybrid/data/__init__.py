@@ -1,0 +1,1 @@
+"""Data sets shipped inside jaxhybrid (read them through :mod:`jaxhybrid.datasets`)."""
