@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxhybrid._validate import as_finite_array, positive
+from jaxhybrid._validate import integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 
 Array = jax.Array
@@ -83,19 +83,22 @@ def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv
         alpha: phase decay > 0 (default 4: :math:`s(\\tau) \\approx 0.018`, see the module docstring).
         kp: stiffness > 0, scalar or (D,) (default 100).
         kv: damping > 0, scalar or (D,); ``None`` gives the critically damped :math:`2\\sqrt{K^p}`.
-        dt: integration step > 0 (seconds).
+        dt: integration step > 0 (seconds), at most ``tau``, and small enough for the Euler scheme
+            to be stable with these gains (checked: spectral radius of the step map <= 1).
 
     Returns:
         The parameters, in the default float dtype.
 
     Raises:
-        InvalidInputError: naming the offending field.
+        InvalidInputError: naming the offending field (e.g. ``dt`` larger than ``tau``).
     """
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim < 1:
-        raise InvalidInputError("dim", f"must be an integer >= 1, got {dim!r}")
+    dim = integer("dim", dim, minimum=1)
     for name, value in (("tau", tau), ("alpha", alpha), ("dt", dt)):
-        as_finite_array(name, value, ndim=0)
+        scalar(name, value)
         positive(name, value)
+    if float(dt) > float(tau):
+        raise InvalidInputError("dt", f"is {float(dt):g} s, longer than the movement duration tau = {float(tau):g} s "
+                                      "(a DMP needs many steps per movement; use dt = tau / (N - 1))")
 
     def gains(name, value):
         arr = positive(name, value)
@@ -105,11 +108,24 @@ def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv
 
     kp_arr = gains("kp", kp)
     kv_arr = 2.0 * np.sqrt(kp_arr) if kv is None else gains("kv", kv)
+    _check_euler_stable(float(tau), float(dt), kp_arr, kv_arr)
     f = jnp.result_type(float)
     return DMPParams(
         tau=jnp.asarray(tau, f), alpha=jnp.asarray(alpha, f), kp=jnp.asarray(kp_arr, f), kv=jnp.asarray(kv_arr, f),
         dt=jnp.asarray(dt, f),
     )
+
+
+def _check_euler_stable(tau: float, dt: float, kp: np.ndarray, kv: np.ndarray) -> None:
+    """Raise naming ``dt`` when the homogeneous Euler step map of some dimension grows (radius > 1)."""
+    c_p, c_v = -kp / tau**2, -kv / tau
+    for i, (a, b) in enumerate(zip(c_p, c_v)):
+        step = np.array([[1.0 + a * dt * dt, dt + b * dt * dt], [a * dt, 1.0 + b * dt]])
+        radius = float(np.max(np.abs(np.linalg.eigvals(step))))
+        if radius > 1.0 + 1e-9:
+            raise InvalidInputError("dt", f"= {dt:g} s makes the Euler rollout unstable for dimension {i} (kp = {kp[i]:g}, "
+                                          f"kv = {kv[i]:g}, tau = {tau:g}: the step map grows by {radius:.3g} per step); use a "
+                                          "smaller dt or smaller gains")
 
 
 def phase(params: DMPParams, num_steps: int) -> Array:

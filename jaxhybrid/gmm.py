@@ -7,6 +7,11 @@ parameters: ``reg`` is added to every covariance diagonal at every M-step, compo
 ``10 * eps`` added (which also keeps a collapsing component finite), and the reported
 log-likelihood of an EM step is the one of the parameters *before* that step.
 
+Numerical trouble is reported, never hidden: :class:`EMInfo` flags a covariance that became singular
+(EM then stops and returns the last non-singular mixture instead of NaN), counts components that
+ended (nearly) empty, and says whether EM converged. The eager :func:`fit_gmm_checked` turns these
+flags into :class:`~jaxhybrid.errors.ConvergenceWarning` warnings (:func:`warn_if_degenerate`).
+
 Everything here except :func:`fit_gmm_checked` is pure and un-jitted; the caller jits
 (``jax.jit(fit_gmm, static_argnames="config")``) and may ``vmap`` over data sets or inits.
 The data axis ``N`` belongs to the algorithm and is never vmapped.
@@ -14,15 +19,16 @@ The data axis ``N`` belongs to the algorithm and is never vmapped.
 Examples:
     >>> import jax, jax.numpy as jnp
     >>> from jaxhybrid.gmm import fit_gmm_checked
-    >>> x = jax.random.normal(jax.random.key(0), (200, 2))
+    >>> x = jax.random.normal(jax.random.key(0), (200, 2)).at[100:, 0].add(6.0)  # two clusters
     >>> gmm, info = fit_gmm_checked(x, 2)
-    >>> gmm.means.shape, bool(info.log_likelihood < 0), int(info.num_iter) <= 200
-    ((2, 2), True, True)
+    >>> gmm.means.shape, bool(info.converged), bool(info.singular), int(info.num_empty)
+    ((2, 2), True, False, 0)
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -33,8 +39,8 @@ from jax import lax
 from jax.scipy.linalg import solve_triangular
 from jax.scipy.special import logsumexp
 
-from jaxhybrid._validate import as_finite_array, positive
-from jaxhybrid.errors import InvalidInputError
+from jaxhybrid._validate import as_finite_array, integer, positive
+from jaxhybrid.errors import ConvergenceWarning, InvalidInputError
 
 Array = jax.Array
 
@@ -61,11 +67,23 @@ class EMInfo(NamedTuple):
             of the parameters before the final M-step (scikit-learn's ``lower_bound_``).
         num_iter: () int32 number of EM iterations run (scikit-learn's ``n_iter_``).
         converged: () bool, whether the change of the mean log-likelihood fell below ``tol``.
+        singular: () bool, a component covariance was (or became) singular / non-finite (e.g.
+            ``reg=0`` on data with a constant column). EM stopped at that point and returned the
+            last mixture whose covariances were positive-definite (the initial one if none was);
+            ``log_likelihood`` is then that of the last good E-step, or NaN if there was none.
+        num_empty: () int32 number of components whose mass :math:`N w_k` ended below
+            :data:`EMPTY_MASS` samples (they explain no data; fewer components would do).
     """
 
     log_likelihood: Array
     num_iter: Array
     converged: Array
+    singular: Array
+    num_empty: Array
+
+
+EMPTY_MASS = 1.0
+"""A component with less than this many samples' worth of responsibility counts as empty."""
 
 
 @dataclass(frozen=True)
@@ -186,6 +204,14 @@ class _EMState(NamedTuple):
     log_likelihood: Array
     num_iter: Array
     converged: Array
+    singular: Array
+
+
+def _is_regular(gmm: GMM) -> Array:
+    """() bool: every parameter finite and every covariance positive-definite (finite Cholesky)."""
+    inv_chol, half_log_det = _cholesky_factors(gmm.covariances)
+    finite = [jnp.all(jnp.isfinite(a)) for a in (gmm.weights, gmm.means, inv_chol, half_log_det)]
+    return finite[0] & finite[1] & finite[2] & finite[3]
 
 
 def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tuple[GMM, EMInfo]:
@@ -202,22 +228,60 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tup
         reg: () covariance regulariser (traced, may be vmapped).
 
     Returns:
-        ``(gmm, info)``: the fitted mixture and an :class:`EMInfo`.
+        ``(gmm, info)``: the fitted mixture and an :class:`EMInfo`. When a covariance becomes
+        singular (``info.singular``) the loop stops and keeps the last regular mixture, so the
+        result is never silently NaN.
     """
     dtype = init.means.dtype
     reg = jnp.asarray(reg, dtype)
 
     def cond(state: _EMState):
-        return (state.num_iter < config.max_iter) & ~state.converged
+        return (state.num_iter < config.max_iter) & ~state.converged & ~state.singular
 
     def body(state: _EMState):
         new_gmm, ll = em_step(state.gmm, x, reg)
-        converged = jnp.abs(ll - state.log_likelihood) < config.tol
-        return _EMState(new_gmm, ll, state.num_iter + 1, converged)
+        bad = ~jnp.isfinite(ll) | ~_is_regular(new_gmm)
+        converged = ~bad & (jnp.abs(ll - state.log_likelihood) < config.tol)
+        keep = lambda new, old: jnp.where(bad, old, new)  # noqa: E731
+        gmm = jax.tree.map(keep, new_gmm, state.gmm)
+        # the likelihood of state.gmm is still valid when only the M-step output is singular
+        ll_out = jnp.where(bad & ~jnp.isfinite(ll), state.log_likelihood, ll)
+        return _EMState(gmm, ll_out, state.num_iter + jnp.where(bad, 0, 1).astype(jnp.int32), converged, bad)
 
-    init_state = _EMState(init, jnp.asarray(-jnp.inf, dtype), jnp.asarray(0, jnp.int32), jnp.asarray(False))
+    init_singular = ~_is_regular(init)
+    init_state = _EMState(init, jnp.asarray(-jnp.inf, dtype), jnp.asarray(0, jnp.int32), jnp.asarray(False),
+                          init_singular)
     final = lax.while_loop(cond, body, init_state)
-    return final.gmm, EMInfo(final.log_likelihood, final.num_iter, final.converged)
+    ll = jnp.where(jnp.isfinite(final.log_likelihood), final.log_likelihood, jnp.nan)
+    num_empty = jnp.sum(final.gmm.weights * x.shape[0] < EMPTY_MASS).astype(jnp.int32)
+    return final.gmm, EMInfo(ll, final.num_iter, final.converged, final.singular, num_empty)
+
+
+def warn_if_degenerate(info: EMInfo, config: EMConfig = EMConfig(), what: str = "GMM", stacklevel: int = 2) -> None:
+    """Eagerly turn an (unbatched, concrete) :class:`EMInfo` into :class:`ConvergenceWarning` warnings.
+
+    Warns when EM ended on a singular covariance, ended unconverged after ``config.max_iter``
+    iterations, or left components (nearly) empty. ``what`` names the fit in the messages.
+    """
+    if bool(info.singular):
+        warnings.warn(f"{what}: EM stopped after {int(info.num_iter)} iterations because a component covariance became "
+                      "singular (returned the last regular mixture); increase reg or use fewer components",
+                      ConvergenceWarning, stacklevel=stacklevel)
+    elif not bool(info.converged):
+        warnings.warn(f"{what}: EM did not converge in max_iter={config.max_iter} iterations (tol={config.tol:g}); "
+                      "increase max_iter, loosen tol or check the data", ConvergenceWarning, stacklevel=stacklevel)
+    if int(info.num_empty) > 0:
+        warnings.warn(f"{what}: {int(info.num_empty)} component(s) ended with weight ~0 (less than {EMPTY_MASS:g} "
+                      "sample's worth); fewer components would do, or the data are duplicated",
+                      ConvergenceWarning, stacklevel=stacklevel)
+
+
+def _check_counts(n: int, num_components: int) -> None:
+    """Static checks of an initialisation (shapes are static, so these also run under jit)."""
+    if n < 2:
+        raise InvalidInputError("x", f"has {n} sample(s); a Gaussian mixture needs at least 2")
+    if num_components > n:
+        raise InvalidInputError("num_components", f"is {num_components}, more than the {n} samples of x")
 
 
 def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
@@ -236,6 +300,8 @@ def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
         The initial mixture.
     """
     n = x.shape[0]
+    num_components = integer("num_components", num_components, minimum=1)
+    _check_counts(n, num_components)
     order = jnp.argsort(x[:, 0], stable=True)
     # np.array_split: the first (n % K) bins get one sample more.
     sizes = np.full(num_components, n // num_components)
@@ -269,6 +335,8 @@ def init_kmeans_pp(key: Array, x: Array, num_components: int, reg=1e-6, num_kmea
         The initial mixture.
     """
     n = x.shape[0]
+    num_components = integer("num_components", num_components, minimum=1)
+    _check_counts(n, num_components)
     keys = jax.random.split(key, num_components)
     first = x[jax.random.randint(keys[0], (), 0, n)]
     centers = jnp.zeros((num_components, x.shape[1]), x.dtype).at[0].set(first)
@@ -318,13 +386,17 @@ def fit_gmm_checked(x, num_components, *, init="kbins", key=None, config: EMConf
         ``(gmm, info)`` as :func:`fit_gmm`.
 
     Raises:
-        InvalidInputError: naming the offending field.
+        InvalidInputError: naming the offending field (an initial mixture's bad component by index).
+
+    Warns:
+        ConvergenceWarning: EM ended unconverged, on a singular covariance, or with (nearly) empty
+            components (see :func:`warn_if_degenerate`).
     """
     xa = as_finite_array("x", x, ndim=2)
-    if isinstance(num_components, bool) or not isinstance(num_components, (int, np.integer)) or num_components < 1:
-        raise InvalidInputError("num_components", f"must be an integer >= 1, got {num_components!r}")
-    num_components = int(num_components)
+    num_components = integer("num_components", num_components, minimum=1)
     n, d = xa.shape
+    if n < 2:
+        raise InvalidInputError("x", f"has {n} sample(s); a Gaussian mixture needs at least 2")
     if n < num_components:
         raise InvalidInputError("x", f"has {n} samples, fewer than num_components={num_components}")
     if d < 1:
@@ -334,16 +406,7 @@ def fit_gmm_checked(x, num_components, *, init="kbins", key=None, config: EMConf
         raise InvalidInputError("config", f"must be an EMConfig, got {type(config).__name__}")
     xj = jnp.asarray(xa, dtype=jnp.result_type(float))
     if isinstance(init, GMM):
-        w = as_finite_array("init.weights", init.weights, shape=(num_components,))
-        as_finite_array("init.means", init.means, shape=(num_components, d))
-        cov = as_finite_array("init.covariances", init.covariances, shape=(num_components, d, d))
-        if np.any(w <= 0) or not np.isclose(w.sum(), 1.0, atol=1e-5):
-            raise InvalidInputError("init.weights", "must be positive and sum to one")
-        if not np.allclose(cov, np.swapaxes(cov, -1, -2), atol=1e-6 * max(1.0, np.abs(cov).max())):
-            raise InvalidInputError("init.covariances", "must be symmetric")
-        if np.any(np.linalg.eigvalsh(cov) <= 0):
-            raise InvalidInputError("init.covariances", "must be positive-definite")
-        gmm0 = GMM(*(jnp.asarray(a, xj.dtype) for a in init))
+        gmm0 = GMM(*(jnp.asarray(a, xj.dtype) for a in check_gmm(init, num_components, d, "init")))
     elif init == "kbins":
         gmm0 = _init_jit["kbins"](xj, num_components=num_components, reg=reg)
     elif init == "kmeans++":
@@ -352,4 +415,34 @@ def fit_gmm_checked(x, num_components, *, init="kbins", key=None, config: EMConf
         gmm0 = _init_jit["kmeans++"](key, xj, num_components=num_components, reg=reg)
     else:
         raise InvalidInputError("init", f'must be "kbins", "kmeans++" or a GMM, got {init!r}')
-    return _fit_jit(xj, gmm0, config=config, reg=reg)
+    gmm, info = _fit_jit(xj, gmm0, config=config, reg=reg)
+    warn_if_degenerate(info, config, "fit_gmm_checked", stacklevel=3)
+    return gmm, info
+
+
+def check_gmm(gmm: GMM, num_components: int, dim: int, field: str = "gmm") -> GMM:
+    """Eagerly validate a mixture of K components in D dimensions; errors name the component.
+
+    Returns:
+        The mixture as NumPy arrays.
+
+    Raises:
+        InvalidInputError: e.g. ``init.covariances[2]: not positive-definite``.
+    """
+    w = as_finite_array(f"{field}.weights", gmm.weights, shape=(num_components,))
+    means = as_finite_array(f"{field}.means", gmm.means, shape=(num_components, dim))
+    cov = as_finite_array(f"{field}.covariances", gmm.covariances, shape=(num_components, dim, dim))
+    for k in range(num_components):
+        if w[k] <= 0:
+            raise InvalidInputError(f"{field}.weights[{k}]", f"must be positive, got {w[k]:g} (component {k})")
+    if not np.isclose(w.sum(), 1.0, atol=1e-5):
+        raise InvalidInputError(f"{field}.weights", f"must sum to one, got {w.sum():g}")
+    for k in range(num_components):
+        c = cov[k]
+        if not np.allclose(c, c.T, atol=1e-6 * max(1.0, np.abs(c).max())):
+            raise InvalidInputError(f"{field}.covariances[{k}]", f"must be symmetric (component {k})")
+        low = float(np.linalg.eigvalsh(c)[0])
+        if low <= 0:
+            raise InvalidInputError(f"{field}.covariances[{k}]",
+                                    f"must be positive-definite (component {k}; smallest eigenvalue {low:.3g})")
+    return GMM(w, means, cov)
