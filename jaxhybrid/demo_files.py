@@ -439,6 +439,20 @@ def read_csv_table(field_name: str, path: Path) -> tuple[list[str], np.ndarray]:
     return header, rows
 
 
+def split_top_level(text: str) -> list[str]:
+    """Split ``text`` on the commas that are not inside brackets (``"[1],[3:5],x"`` -> 3 parts)."""
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch == "[") - (ch == "]")
+        if ch == "," and depth == 0:
+            parts.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur.strip())
+    return [p for p in parts if p]
+
+
 def csv_columns(field_name: str, path: Path, header: list[str], spec) -> list[int]:
     """Column indices named by a CSV key spec (see the module docstring)."""
     specs = list(spec) if isinstance(spec, (list, tuple)) else [spec]
@@ -447,13 +461,15 @@ def csv_columns(field_name: str, path: Path, header: list[str], spec) -> list[in
         if isinstance(one, (int, np.integer)) and not isinstance(one, bool):
             one = f"[{int(one)}]"
         text = str(one).strip()
-        if text.startswith("["):
+        if text.startswith("[") and len(split_top_level(text)) == 1:
             key = parse_key(field_name, text)
             idx = apply_selection(field_name, str(path), KeySpec("columns", key.index, text), np.arange(len(header))[None])[0]
             cols.extend(int(i) for i in np.atleast_1d(idx))
             continue
-        parts = [p.strip() for p in text.split(",") if p.strip()] if "," in text else [text]
-        for part in parts:
+        for part in split_top_level(text):
+            if part.startswith("["):
+                cols.extend(csv_columns(field_name, path, header, part))
+                continue
             if part in header:
                 found = [header.index(part)]
             elif any(ch in part for ch in "*?["):

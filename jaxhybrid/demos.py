@@ -125,7 +125,8 @@ class DemoSource:
         group: HDF5 group holding one sub-group per demonstration (``""`` = the root), e.g.
             ``"participants"`` or ``"data"``.
         include: names of the demonstrations to keep, in this order (default: all, sorted
-            naturally). With several files, names are ``<file stem>/<demo>`` when they collide.
+            naturally). With several HDF5 / npz files, names are ``<file stem>/<demo>``; a CSV
+            demo is named after its file stem.
         keys: field -> key, for ``time``, ``joints`` and ``cartesian`` (syntax in
             :mod:`jaxhybrid.demo_files`, e.g. ``{"time": "states[0]", "joints": "states[1:8]"}``).
             Defaults: HDF5 ``t``/``q``/``x``; npz ``time``/``joints``/``cartesian``; CSV ``t``,
@@ -556,15 +557,10 @@ def _read_raw(src: DemoSource) -> list:
             per_file.append(_files.read_hdf5(p, src.group, keys, want_x, need_time))
         else:
             per_file.append(_files.read_npz(p, keys, want_x, need_time))
-    if len(paths) > 1:
-        counts: dict = {}
-        for raws in per_file:
-            for r in raws:
-                counts[r.name] = counts.get(r.name, 0) + 1
+    if len(paths) > 1:  # several files: "<file stem>/<demo>"
         for p, raws in zip(paths, per_file):
             for r in raws:
-                if counts[r.name] > 1:
-                    r.name = f"{p.stem}/{r.name}"
+                r.name = f"{p.stem}/{r.name}"
     return [r for raws in per_file for r in raws]
 
 

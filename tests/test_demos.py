@@ -103,3 +103,113 @@ def test_bad_inputs_name_their_field():
     assert _field_of(resample, [0.0, 1.0, 2.0], [1.0, 2.0], 5) == "values"
     assert _field_of(resample, [0.0, 1.0, 2.0], [1.0, np.nan, 2.0], 5) == "values"
     assert _field_of(load_npz, "/nonexistent/file.npz") == "path"
+
+
+# ---------------------------------------------------------------------------------------------
+# Demonstrations fields, DemoSource and load_demos: time base, resampling, normalisation
+
+import warnings  # noqa: E402
+
+from jaxhybrid.demos import Demonstrations, DemoSource, load_demos, save_hdf5  # noqa: E402
+
+
+def test_demonstrations_positional_construction_keeps_working():
+    d = Demonstrations(np.zeros((2, 4)), np.zeros((2, 4, 3)), np.zeros((2, 4, 7)))
+    assert d.names == () and d.durations is None
+    assert d._fields[:3] == ("time", "cartesian", "joints")
+    t, c, q, *_ = d
+    assert t.shape == (2, 4)
+    d2 = make_demonstrations(*_ragged(), num_steps=9, names=["a", "b"])
+    assert d2.names == ("a", "b")
+    np.testing.assert_allclose(d2.durations, [1.0, 2.0])
+    assert make_demonstrations(*_ragged(), num_steps=9).names == ("demo_000", "demo_001")
+    assert _field_of(make_demonstrations, *_ragged(), num_steps=9, names=["a", "a"]) == "names"
+
+
+def _jittered(rng, duration, n, d=3):
+    """Time stamps with jitter and one gap, plus smooth joint values, starting at an offset."""
+    dt = np.full(n - 1, duration / (n - 1)) * rng.uniform(0.5, 1.5, n - 1)
+    dt[n // 3] *= 8  # a gap
+    t = 100.0 + np.concatenate([[0.0], np.cumsum(dt)])
+    t = 100.0 + (t - 100.0) * duration / (t[-1] - 100.0)
+    q = np.stack([np.sin((j + 1) * (t - 100.0) / duration) for j in range(d)], 1)
+    return t, q
+
+
+def _write_set(tmp_path, durations, lengths, seed=0, name="set.h5"):
+    rng = np.random.default_rng(seed)
+    times, joints = zip(*(_jittered(rng, T, n) for T, n in zip(durations, lengths)))
+    carts = [np.concatenate([q, q[:, :1] ** 2], 1) for q in joints]
+    path = tmp_path / name
+    # write with h5py directly (independent of save_hdf5)
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        for i, (t, q, x) in enumerate(zip(times, joints, carts)):
+            g = f.create_group(f"demo_{i + 1}")
+            g["t"], g["q"], g["x"] = t, q, x
+    return path, times, joints, carts
+
+
+def test_load_demos_normalises_time_against_numpy_interpolation(tmp_path):
+    durations = [4.0, 6.0, 5.0]
+    path, times, joints, carts = _write_set(tmp_path, durations, [80, 140, 101])
+    n = 57
+    demos = load_demos(DemoSource(path=str(path), num_steps=n))
+    assert demos.names == ("demo_1", "demo_2", "demo_3")
+    np.testing.assert_allclose(demos.durations, durations, rtol=1e-12)
+    mean = np.mean(durations)
+    for i in range(3):
+        np.testing.assert_allclose(demos.time[i], np.linspace(0.0, mean, n), rtol=0, atol=1e-12)
+        # reference: the demo's own stamps, mapped linearly onto [0, 1], sampled at n equal steps
+        t = times[i]
+        query = t[0] + np.linspace(0.0, 1.0, n) * (t[-1] - t[0])
+        ref_q = np.stack([np.interp(query, t, joints[i][:, j]) for j in range(3)], 1)
+        ref_x = np.stack([np.interp(query, t, carts[i][:, j]) for j in range(4)], 1)
+        np.testing.assert_allclose(demos.joints[i], ref_q, atol=1e-12)
+        np.testing.assert_allclose(demos.cartesian[i], ref_x, atol=1e-12)
+    fixed = load_demos(DemoSource(path=str(path), num_steps=n, duration=7.0))
+    np.testing.assert_allclose(fixed.time[:, -1], 7.0)
+    np.testing.assert_array_equal(fixed.joints, demos.joints)
+
+
+def test_load_demos_normalisation_auto_off_and_warning(tmp_path):
+    path, times, _, _ = _write_set(tmp_path, [5.0, 5.02], [60, 70])  # 0.4 % apart: auto = off
+    d = load_demos(DemoSource(path=str(path), num_steps=20))
+    np.testing.assert_allclose(d.time[:, -1], [5.0, 5.02], rtol=1e-12)
+    np.testing.assert_allclose(d.time[:, 0], 0.0)
+    on = load_demos(DemoSource(path=str(path), num_steps=20, time_normalisation=True))
+    np.testing.assert_allclose(on.time[:, -1], 5.01, rtol=1e-12)
+    path2, *_ = _write_set(tmp_path, [4.0, 6.0], [60, 70], name="long.h5")  # 50 % apart
+    with pytest.warns(UserWarning, match="time normalisation is off"):
+        off = load_demos(DemoSource(path=str(path2), num_steps=20, time_normalisation=False))
+    np.testing.assert_allclose(off.time[:, -1], [4.0, 6.0], rtol=1e-12)
+    path3, *_ = _write_set(tmp_path, [5.0, 5.5], [60, 70], name="ten.h5")  # 10 % apart: no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_demos(DemoSource(path=str(path3), num_steps=20, time_normalisation="false"))
+        load_demos(DemoSource(path=str(path2), num_steps=20))  # auto: on, no warning
+
+
+def test_load_demos_keeps_recorded_samples_without_num_steps(tmp_path):
+    path, times, joints, _ = _write_set(tmp_path, [3.0, 3.0], [50, 50])
+    d = load_demos(DemoSource(path=str(path), time_normalisation=False))
+    for i in range(2):
+        np.testing.assert_array_equal(d.time[i], times[i] - times[i][0])
+        np.testing.assert_array_equal(d.joints[i], joints[i])
+    path2, *_ = _write_set(tmp_path, [3.0, 4.0], [50, 60], name="b.h5")
+    with pytest.raises(InvalidInputError, match="num_steps") as exc:
+        load_demos(DemoSource(path=str(path2)))
+    assert exc.value.field == "num_steps"
+
+
+def test_load_demos_uses_dt_without_time_key(tmp_path):
+    path = tmp_path / "nodt.h5"
+    d0 = make_demonstrations(np.stack([np.linspace(0, 1, 11)] * 2), np.zeros((2, 11, 3)),
+                             np.random.default_rng(1).normal(size=(2, 11, 2)))
+    save_hdf5(d0, path)
+    d = load_demos(DemoSource(path=str(path), keys={"time": ""}, dt=0.25))
+    np.testing.assert_allclose(d.time[0], 0.25 * np.arange(11))
+    with pytest.raises(InvalidInputError) as exc:
+        load_demos(DemoSource(path=str(path), keys={"time": ""}))
+    assert exc.value.field == "keys.time" and str(path) in str(exc.value)
