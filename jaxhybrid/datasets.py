@@ -6,8 +6,9 @@ jaxhybrid, so these functions work from any folder after ``pip install``.
 
 * :func:`sawyer_robot` -- the :class:`~jaxhybrid.robot.Robot` of the shipped URDF, end-effector
   the origin of body ``right_hand`` (the flange), 7 joints ``right_j0 .. right_j6``.
-* :func:`sawyer_pouring` -- the demonstrations, Cartesian = FK of the recorded joints.
-* :func:`sawyer_pouring_source` / :data:`SAWYER_POURING_SOURCE` -- the same set as a plain
+* :func:`sawyer_pouring` -- the demonstrations, Cartesian = FK of the recorded joints;
+  :func:`sawyer_pouring_recorded` -- the same with the recorded ``ee_pos`` instead (the check).
+* :func:`sawyer_pouring_source` / :data:`SAWYER_POURING_SOURCE` / :data:`SOURCES` -- the set as a plain
   :class:`~jaxhybrid.demos.DemoSource` (what a configuration preset holds); its ``path`` is a
   ``pkg://`` address resolved by :func:`jaxhybrid.demos.resolve_path`.
 
@@ -37,7 +38,9 @@ __all__ = [
     "SAWYER_POURING_SOURCE",
     "sawyer_pouring_source",
     "sawyer_pouring",
+    "sawyer_pouring_recorded",
     "sawyer_robot",
+    "SOURCES",
     "sawyer_file",
 ]
 
@@ -106,6 +109,16 @@ def sawyer_robot(q_start=None):
     return load_robot(sawyer_file("sawyer_kinematic.urdf"), ee=SAWYER_EE, q_start=q_start, name="sawyer")
 
 
+def sawyer_pouring_recorded(split: str = "participants", num_steps: int | None = 200) -> Demonstrations:
+    """The same demonstrations with ``cartesian`` = the RECORDED end-effector positions ``ee_pos``.
+
+    Resampled and time-normalised exactly like :func:`sawyer_pouring`, so the two can be compared
+    sample by sample (the FK check: about 2 mm apart on the participants split). No robot needed.
+    """
+    src = sawyer_pouring_source(split, num_steps)
+    return load_demos(src.replace(cartesian="file", keys={**src.keys, "cartesian": "ee_pos"}))
+
+
 def sawyer_pouring(split: str = "participants", num_steps: int | None = 200, robot=None) -> Demonstrations:
     """The Sawyer pouring demonstrations read from the file shipped inside the package.
 
@@ -122,3 +135,10 @@ def sawyer_pouring(split: str = "participants", num_steps: int | None = 200, rob
         recorded durations.
     """
     return load_demos(sawyer_pouring_source(split, num_steps), sawyer_robot() if robot is None else robot)
+
+
+SOURCES = {
+    "sawyer_pouring": SAWYER_POURING_SOURCE,
+    "sawyer_pouring_scenarios": sawyer_pouring_source("deprecated_scenarios"),
+}
+"""Named built-in demonstration sets (each a :class:`DemoSource`; ``cartesian="fk"`` with :func:`sawyer_robot`)."""

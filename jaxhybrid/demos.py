@@ -105,6 +105,9 @@ class Demonstrations(NamedTuple):
         names: one name per demonstration (``()`` when built positionally without names).
         durations: (M,) recorded duration of each demonstration in seconds, before any time
             normalisation (``None`` when unknown).
+
+    Host-side container: ``names`` holds strings, so hand the array fields (not the tuple) to
+    jitted code.
     """
 
     time: np.ndarray
@@ -112,6 +115,35 @@ class Demonstrations(NamedTuple):
     joints: np.ndarray
     names: tuple = ()
     durations: np.ndarray | None = None
+
+    @property
+    def num_demos(self) -> int:
+        """Number M of demonstrations."""
+        return int(np.shape(self.time)[0])
+
+    def take(self, indices) -> Demonstrations:
+        """The demonstrations at ``indices`` (ints, or names), in that order, with their names and durations.
+
+        Examples:
+            >>> d = Demonstrations(np.zeros((3, 4)), np.zeros((3, 4, 3)), np.zeros((3, 4, 2)), ("a", "b", "c"))
+            >>> d.take([2, 0]).names, d.take(["b"]).joints.shape
+            (('c', 'a'), (1, 4, 2))
+        """
+        m = self.num_demos
+        idx = []
+        for i in np.atleast_1d(np.asarray(indices, dtype=object)).tolist():
+            if isinstance(i, str):
+                if i not in self.names:
+                    raise InvalidInputError("indices", f"no demonstration {i!r}; names: {', '.join(self.names)}")
+                idx.append(self.names.index(i))
+            elif isinstance(i, (int, np.integer)) and not isinstance(i, bool) and -m <= int(i) < m:
+                idx.append(int(i) % m)
+            else:
+                raise InvalidInputError("indices", f"{i!r} is not a demonstration index in [0, {m}) or a name")
+        return Demonstrations(
+            np.asarray(self.time)[idx], np.asarray(self.cartesian)[idx], np.asarray(self.joints)[idx],
+            tuple(self.names[i] for i in idx) if self.names else (),
+            None if self.durations is None else np.asarray(self.durations)[idx])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,9 +214,20 @@ class DemoSource:
             plain["path"] = str(plain["path"])
         return cls(**plain)
 
+    def __hash__(self):  # keys / joint_columns are dicts: hash a frozen view of them
+        return hash(tuple(_frozen(getattr(self, f.name)) for f in dataclasses.fields(self)))
+
     def replace(self, **changes) -> DemoSource:
         """A copy with some settings changed."""
         return dataclasses.replace(self, **changes)
+
+
+def _frozen(value):
+    if isinstance(value, Mapping):
+        return tuple(sorted(((str(k), _frozen(v)) for k, v in value.items())))
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    return value
 
 
 def _plain(value):
@@ -543,7 +586,8 @@ def _read_raw(src: DemoSource) -> list:
     want_x = src.cartesian == "file"
     need_time = src.dt is None
     fmt = src.format
-    paths = _files.expand_paths(src.path, suffixes.get(fmt))
+    known = tuple(x for v in suffixes.values() for x in v)
+    paths = _files.expand_paths(src.path, suffixes.get(fmt, known))
     formats = [fmt if fmt != "auto" else _files.detect_format(p) for p in paths]
     if len(set(formats)) > 1:
         raise InvalidInputError("format", f"{src.path}: files of several formats {sorted(set(formats))}; set format")

@@ -77,6 +77,14 @@ def test_fk_cartesian_matches_recorded_ee_pos(robot, demos, recorded):
     # README: median 2.14 mm, 95th percentile 4.26 mm, max 11.5 mm over the raw samples
     assert 0.0015 < np.median(dist) < 0.003
     assert np.percentile(dist, 95) < 0.006 and dist.max() < 0.012
+    # the loader's own "recorded" variant is the same resampling of ee_pos
+    rec = datasets.sawyer_pouring_recorded()
+    assert rec.names == PARTICIPANTS
+    np.testing.assert_array_equal(rec.time, demos.time)
+    t, _, ee = recorded["p3_d1"]
+    query = t[0] + np.linspace(0.0, 1.0, 200) * (t[-1] - t[0])
+    np.testing.assert_allclose(rec.cartesian[7], _at(t, ee, query), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(rec.cartesian - demos.cartesian, axis=-1).ravel(), dist, atol=1e-12)
     # on the raw samples of one demo (no resampling), MuJoCo C FK vs the recorded positions
     raw = load_demos(datasets.sawyer_pouring_source(num_steps=None).replace(include=("p1_d0",)), robot)
     t, q, ee = recorded["p1_d0"]
@@ -109,6 +117,8 @@ def test_source_preset_is_plain_settings(robot, demos):
     src = datasets.SAWYER_POURING_SOURCE
     assert isinstance(src, DemoSource) and src.path.startswith("pkg://") and src.num_steps == 200
     assert src.group == "participants" and src.cartesian == "fk"
+    assert datasets.SOURCES["sawyer_pouring"] == src and hash(src) == hash(datasets.sawyer_pouring_source())
+    assert datasets.SOURCES["sawyer_pouring_scenarios"].group == "deprecated_scenarios"
     plain = {k: getattr(src, k) for k in src.__dataclass_fields__}
     for value in plain.values():
         assert value is None or isinstance(value, (str, int, float, bool, tuple, dict))

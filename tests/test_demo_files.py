@@ -182,6 +182,8 @@ def test_csv_and_npz_sources(tmp_path):
     c = load_demos(DemoSource(path=str(tmp_path / "csv"), time_normalisation=False))
     np.testing.assert_array_equal(c.joints, d0.joints)
     assert c.names == ("demo_000", "demo_001", "demo_002")
+    (tmp_path / "csv" / "README.md").write_text("notes beside the data are ignored\n")
+    assert load_demos(DemoSource(path=str(tmp_path / "csv"), time_normalisation=False)).names == c.names
     glob = load_demos(DemoSource(path=str(tmp_path / "csv" / "demo_00[12].csv"), format="csv", time_normalisation=False))
     assert glob.names == ("demo_001", "demo_002")
     p = save_npz(d0._replace(names=("x", "y", "z")), tmp_path / "d")

@@ -124,6 +124,13 @@ def test_demonstrations_positional_construction_keeps_working():
     np.testing.assert_allclose(d2.durations, [1.0, 2.0])
     assert make_demonstrations(*_ragged(), num_steps=9).names == ("demo_000", "demo_001")
     assert _field_of(make_demonstrations, *_ragged(), num_steps=9, names=["a", "a"]) == "names"
+    sub = d2.take([1])
+    assert sub.names == ("b",) and sub.num_demos == 1
+    np.testing.assert_array_equal(sub.joints[0], d2.joints[1])
+    np.testing.assert_array_equal(d2.take(["b", "a"]).durations, d2.durations[::-1])
+    assert _field_of(d2.take, [2]) == "indices" and _field_of(d2.take, ["c"]) == "indices"
+    src = DemoSource(path="a.h5", keys={"joints": "q"})
+    assert hash(src) == hash(DemoSource(path="a.h5", keys={"joints": "q"})) and src != src.replace(path="b.h5")
 
 
 def _jittered(rng, duration, n, d=3):
