@@ -12,6 +12,16 @@ jaxhybrid, so these functions work from any folder after ``pip install``.
   :class:`~jaxhybrid.demos.DemoSource` (what a configuration preset holds); its ``path`` is a
   ``pkg://`` address resolved by :func:`jaxhybrid.demos.resolve_path`.
 
+As YAML (a ``demos`` configuration preset), :data:`SAWYER_POURING_SOURCE` reads::
+
+    path: pkg://jaxhybrid.data.sawyer_pouring/sawyer_pouring.hdf5
+    format: hdf5
+    group: participants            # or deprecated_scenarios
+    keys: {time: t, joints: q}
+    cartesian: fk                  # with the robot of sawyer_robot() (URDF, body right_hand)
+    num_steps: 200
+    time_normalisation: auto       # on: the durations differ x2.5
+
 Examples:
     >>> from jaxhybrid import datasets
     >>> demos = datasets.sawyer_pouring(num_steps=50)

@@ -23,7 +23,8 @@ This is a linear (uniform) time normalisation, not dynamic time warping: a demon
 is slow at the start and fast at the end keeps that profile. The values are the same with and
 without normalisation; only the time stamps change (with normalisation off, demonstration i keeps
 its own duration T_i: ``n * T_i / (N - 1)``). ``time_normalisation="auto"`` (the default) turns it
-on when the recorded durations differ by more than 1 % (max / min > 1.01). With normalisation
+on when the recorded durations differ by more than 1 % (max / min > 1.01) or when ``duration``
+is set. With normalisation
 off and durations that differ by more than 20 % (max / min > 1.2), a ``UserWarning`` says so.
 :attr:`Demonstrations.durations` always holds the recorded durations.
 
@@ -174,8 +175,17 @@ class DemoSource:
         num_steps: resample every demonstration to this many samples; ``None`` keeps the recorded
             samples (all demonstrations must then have the same length).
         time_normalisation: ``"auto"``, ``True`` or ``False`` (see the module docstring).
-        duration: common duration in s after normalisation (default: the mean recorded duration).
+        duration: common duration in s after normalisation (default: the mean recorded duration;
+            setting it turns ``"auto"`` normalisation on).
         min_demos: fewer demonstrations than this is an error.
+
+    The same settings in YAML (a ``demos`` configuration group entry), e.g. robosuite's layout::
+
+        path: ${data_root}/robosuite-panda-teleop/lift.hdf5
+        group: data
+        keys: {time: "states[0]", joints: "states[1:8]"}
+        cartesian: fk
+        num_steps: 200
     """
 
     path: str = ""
@@ -756,7 +766,7 @@ def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstra
     recorded = np.array([r.duration if r.duration is not None else s for r, s in zip(raws, spans)])
     flag = _normalisation_flag(src.time_normalisation)
     ratio = float(spans.max() / spans.min())
-    normalise = ratio > NORMALISE_ABOVE if flag == "auto" else flag
+    normalise = (ratio > NORMALISE_ABOVE or src.duration is not None) if flag == "auto" else flag
     if not normalise and ratio > WARN_ABOVE:
         warnings.warn(
             f"{src.path}: demonstration durations differ by more than {100 * (WARN_ABOVE - 1):.0f} % "

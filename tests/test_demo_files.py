@@ -250,6 +250,17 @@ def test_errors_name_the_file_and_the_field(tmp_path):
     t_file = save_hdf5(d0._replace(time=times), tmp_path / "time.h5")
     err = _error(load_demos, DemoSource(path=str(t_file)))
     assert err.field == "keys.time" and "row 3" in str(err)
+    # CSV: a non-numeric row, a missing column
+    csv = tmp_path / "csv"
+    csv.mkdir()
+    (csv / "a.csv").write_text("t,x,y,z,q0,q1\n0,1,2,3,4,5\n0.5,1,2,3,4,5\n1,1,2,3,4,5\n")
+    (csv / "b.csv").write_text("t,x,y,z,q0,q1\n0,1,2,3,4,5\n0.5,1,oops,3,4,5\n1,1,2,3,4,5\n")
+    err = _error(load_demos, DemoSource(path=str(csv)))
+    assert err.field == "path" and "b.csv" in str(err)
+    (csv / "b.csv").unlink()
+    err = _error(load_demos, DemoSource(path=str(csv), keys={"cartesian": "x,y,w"}))
+    assert err.field == "keys.cartesian" and "a.csv" in str(err) and "'w'" in str(err) and "q1" in str(err)
+    assert load_demos(DemoSource(path=str(csv), keys={"cartesian": "x,y,z"})).cartesian.shape == (1, 3, 3)
     # settings
     assert _error(DemoSource.from_dict, {"path": "x", "colour": 1}).field == "demos.colour"
     assert _error(load_demos, DemoSource(path=str(good), format="xls")).field == "format"

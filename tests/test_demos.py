@@ -187,6 +187,9 @@ def test_load_demos_normalisation_auto_off_and_warning(tmp_path):
     np.testing.assert_allclose(d.time[:, 0], 0.0)
     on = load_demos(DemoSource(path=str(path), num_steps=20, time_normalisation=True))
     np.testing.assert_allclose(on.time[:, -1], 5.01, rtol=1e-12)
+    onto = load_demos(DemoSource(path=str(path), num_steps=20, duration=3.0))  # duration set: auto = on
+    np.testing.assert_allclose(onto.time[:, -1], 3.0, rtol=1e-12)
+    np.testing.assert_array_equal(onto.joints, on.joints)
     path2, *_ = _write_set(tmp_path, [4.0, 6.0], [60, 70], name="long.h5")  # 50 % apart
     with pytest.warns(UserWarning, match="time normalisation is off"):
         off = load_demos(DemoSource(path=str(path2), num_steps=20, time_normalisation=False))
