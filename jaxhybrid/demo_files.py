@@ -292,7 +292,10 @@ def _h5_read(field_name: str, path: Path, demo_name: str, group, key: KeySpec, o
         if optional:
             return None, None
         kind = "a group, not a dataset" if obj is not None else "missing"
-        raise InvalidInputError(field_name, f"{where}: key {key.name!r} is {kind}; the demo has: {_h5_listing(group)}")
+        hint = ""
+        if len(group) and all(not _is_dataset(group.get(k)) for k in group.keys()):
+            hint = f" (only groups: is {demo_name!r} a group of demos? then set group)"
+        raise InvalidInputError(field_name, f"{where}: key {key.name!r} is {kind}; the demo has: {_h5_listing(group)}{hint}")
     try:
         raw = obj[()]
     except Exception as exc:

@@ -178,6 +178,8 @@ class DemoSource:
         duration: common duration in s after normalisation (default: the mean recorded duration;
             setting it turns ``"auto"`` normalisation on).
         min_demos: fewer demonstrations than this is an error.
+        data_root: folder that a relative ``path`` is resolved against (``""``: the current
+            folder); a missing file is then reported with this setting named.
 
     The same settings in YAML (a ``demos`` configuration group entry), e.g. robosuite's layout::
 
@@ -200,6 +202,7 @@ class DemoSource:
     time_normalisation: Any = "auto"
     duration: Optional[float] = None
     min_demos: int = 1
+    data_root: str = ""
 
     @classmethod
     def from_dict(cls, settings) -> DemoSource:
@@ -597,7 +600,18 @@ def _read_raw(src: DemoSource) -> list:
     need_time = src.dt is None
     fmt = src.format
     known = tuple(x for v in suffixes.values() for x in v)
-    paths = _files.expand_paths(src.path, suffixes.get(fmt, known))
+    path = src.path
+    if src.data_root and not str(path).startswith(_files.PACKAGE_PREFIX) and not Path(str(path)).expanduser().is_absolute():
+        path = str(Path(str(src.data_root)).expanduser() / str(path))
+    try:
+        paths = _files.expand_paths(path, suffixes.get(fmt, known))
+    except InvalidInputError as exc:
+        if src.data_root and exc.field == "path":
+            root = Path(str(src.data_root)).expanduser()
+            hint = "" if root.is_dir() else " (that folder does not exist)"
+            raise InvalidInputError("path", f"{exc.args[0].split(': ', 1)[1]}; data_root = {str(src.data_root)!r}{hint}: "
+                                    "set data_root to the folder that holds the data") from None
+        raise
     formats = [fmt if fmt != "auto" else _files.detect_format(p) for p in paths]
     if len(set(formats)) > 1:
         raise InvalidInputError("format", f"{src.path}: files of several formats {sorted(set(formats))}; set format")
@@ -746,6 +760,8 @@ def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstra
             if src.dt is None:
                 raise InvalidInputError("keys.time", f"{where}: no time stamps (give keys.time or dt)")
             r.time = np.arange(n, dtype=np.float64) * float(src.dt)
+        if r.time.ndim == 2 and r.time.shape[1] == 1:
+            r.time = r.time[:, 0]
         r.time = _check_values("keys.time", r, "time", r.time, 1)
         for what, arr in (("time", r.time), ("cartesian", r.cartesian)):
             if arr is not None and arr.shape[0] != n:

@@ -261,6 +261,16 @@ def test_errors_name_the_file_and_the_field(tmp_path):
     err = _error(load_demos, DemoSource(path=str(csv), keys={"cartesian": "x,y,w"}))
     assert err.field == "keys.cartesian" and "a.csv" in str(err) and "'w'" in str(err) and "q1" in str(err)
     assert load_demos(DemoSource(path=str(csv), keys={"cartesian": "x,y,z"})).cartesian.shape == (1, 3, 3)
+    # data_root: relative paths resolve against it, and a missing file names it
+    rel = load_demos(DemoSource(path="good.h5", data_root=str(tmp_path), num_steps=10))
+    np.testing.assert_array_equal(rel.joints, load_demos(DemoSource(path=str(good), num_steps=10)).joints)
+    err = _error(load_demos, DemoSource(path="robosuite/lift.hdf5", data_root=str(tmp_path / "shared")))
+    assert err.field == "path" and "data_root" in str(err) and str(tmp_path / "shared") in str(err) and "lift.hdf5" in str(err)
+    # the Sawyer file read without its group: the hint says to set group
+    from jaxhybrid.datasets import SAWYER_HDF5
+
+    err = _error(load_demos, DemoSource(path=SAWYER_HDF5))
+    assert err.field == "keys.time" and "set group" in str(err) and "sawyer_pouring.hdf5" in str(err)
     # settings
     assert _error(DemoSource.from_dict, {"path": "x", "colour": 1}).field == "demos.colour"
     assert _error(load_demos, DemoSource(path=str(good), format="xls")).field == "format"
