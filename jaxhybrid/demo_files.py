@@ -381,7 +381,8 @@ def save_hdf5(demos, path, group: str = "", joint_names=None, names=None) -> Pat
     """Write demonstrations in the plain HDF5 layout (module docstring), atomically.
 
     Args:
-        demos: a :class:`jaxhybrid.demos.Demonstrations`.
+        demos: a :class:`jaxhybrid.demos.Demonstrations`; its fields may also be lists of
+            per-demo arrays of different lengths (raw recordings); ``cartesian`` may be None.
         path: output file (``.h5`` / ``.hdf5``).
         group: parent group of the demo groups (default: the root).
         joint_names: optional D joint names, stored as the file attribute ``joint_names``.
@@ -392,11 +393,11 @@ def save_hdf5(demos, path, group: str = "", joint_names=None, names=None) -> Pat
     """
     h5py = _h5py()
     path = Path(path)
-    m = int(np.shape(demos.time)[0])
+    m = len(demos.time)
     names = [str(n) for n in (names if names is not None else (demos.names or [f"demo_{i:03d}" for i in range(m)]))]
     if len(names) != m or len(set(names)) != m or any(("/" in n or not n) for n in names):
         raise InvalidInputError("names", f"need {m} distinct non-empty names without '/', got {names}")
-    d = int(np.shape(demos.joints)[-1])
+    d = int(np.shape(demos.joints[0])[-1])
     if joint_names is not None and len(joint_names) != d:
         raise InvalidInputError("joint_names", f"has {len(joint_names)} names for {d} joint columns")
     durations = getattr(demos, "durations", None)

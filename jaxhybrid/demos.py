@@ -47,7 +47,22 @@ All writers write atomically (a temporary file in the same folder, then ``os.rep
 failed write never leaves a half-written file.
 
 Examples:
-    >>> import numpy as np
+    Your own robot and demonstrations (here a planar arm, demos written in the plain HDF5 layout):
+
+    >>> import tempfile, numpy as np
+    >>> from jaxhybrid.demos import DemoSource, Demonstrations, load_demos, save_hdf5
+    >>> from jaxhybrid.robot import planar_arm
+    >>> robot = planar_arm(3)
+    >>> q = [np.linspace([0.1, 0.4, 0.4], [0.6, 0.2, 0.9], n) for n in (40, 55)]
+    >>> t = [np.linspace(0.0, 2.0, 40), np.linspace(0.0, 2.6, 55)]
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = save_hdf5(Demonstrations(t, [np.zeros((len(a), 3)) for a in q], q), f"{folder}/demos.h5")
+    >>> demos = load_demos(DemoSource(path=f"{folder}/demos.h5", cartesian="fk", num_steps=100), robot)
+    >>> demos.names, demos.joints.shape, demos.time[:, -1].round(2), demos.durations.round(2)
+    (('demo_000', 'demo_001'), (2, 100, 3), array([2.3, 2.3]), array([2. , 2.6]))
+
+    Arrays in memory:
+
     >>> from jaxhybrid.demos import make_demonstrations
     >>> t = [np.linspace(0, 1, 5), np.linspace(0, 2, 7)]
     >>> demos = make_demonstrations(t, [np.zeros((5, 3)), np.zeros((7, 3))],
@@ -61,6 +76,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from collections.abc import Mapping
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Dict, NamedTuple, Optional, Tuple
 
@@ -449,18 +465,21 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
 
 
 def save_csv(demos: Demonstrations, directory, prefix: str = "demo") -> list[Path]:
-    """Write one CSV per demonstration (``{prefix}_{i:03d}.csv``, each atomically); returns the paths."""
+    """Write one CSV per demonstration (``{prefix}_{i:03d}.csv``); returns the paths.
+
+    All files are first written to temporary files; they replace the targets only once every one
+    of them is complete (a failure leaves the folder as it was).
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    c, d = demos.cartesian.shape[-1], demos.joints.shape[-1]
+    c, d = np.shape(demos.cartesian[0])[-1], np.shape(demos.joints[0])[-1]
     header = ["t"] + [f"c{j}" for j in range(c)] + [f"q{j}" for j in range(d)]
-    paths = []
-    for i in range(demos.time.shape[0]):
-        rows = np.concatenate([np.asarray(demos.time[i])[:, None], demos.cartesian[i], demos.joints[i]], axis=1)
-        path = directory / f"{prefix}_{i:03d}.csv"
-        with atomic_write(path) as tmp:
+    paths = [directory / f"{prefix}_{i:03d}.csv" for i in range(len(demos.time))]
+    with ExitStack() as stack:  # every file is written to a temporary first; all replaced at the end
+        temps = [stack.enter_context(atomic_write(path)) for path in paths]
+        for i, tmp in enumerate(temps):
+            rows = np.concatenate([np.asarray(demos.time[i])[:, None], demos.cartesian[i], demos.joints[i]], axis=1)
             np.savetxt(tmp, rows, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
-        paths.append(path)
     return paths
 
 

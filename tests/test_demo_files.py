@@ -323,6 +323,16 @@ def test_writers_are_atomic(tmp_path):
     save_csv(d0, tmp_path / "csv")
     assert sorted(os.listdir(tmp_path)) == ["csv", "out.h5", "x.npz"]
     assert sorted(os.listdir(tmp_path / "csv")) == ["demo_000.csv", "demo_001.csv", "demo_002.csv"]
+    first = (tmp_path / "csv" / "demo_000.csv").read_bytes()
+    with pytest.raises(ValueError):  # demo 1 fails: demo 0 must not have been replaced either
+        save_csv(d0._replace(joints=[d0.joints[0] + 1, np.zeros((2, 2)), d0.joints[2]]), tmp_path / "csv")
+    assert (tmp_path / "csv" / "demo_000.csv").read_bytes() == first
+    assert sorted(os.listdir(tmp_path / "csv")) == ["demo_000.csv", "demo_001.csv", "demo_002.csv"]
+    # raw recordings of different lengths can be written as they are
+    times, carts, joints = _demos()
+    raw = save_hdf5(Demonstrations([t[:8] for t in times], None, [q[:5 + i] for i, q in enumerate(joints)]), tmp_path / "raw.h5")
+    with h5py.File(raw, "r") as f:
+        assert [f[n]["q"].shape[0] for n in sorted(f)] == [5, 6, 7] and "x" not in f["demo_000"]
 
 
 def test_package_paths_and_structured_config():
