@@ -1,9 +1,23 @@
-"""Tests of jaxhybrid.demos: resampling, file round trips and input errors."""
+"""Tests of jaxhybrid.demos: resampling, file round trips, input errors, and load_demos's time base
+(time normalisation checked against NumPy interpolation on the demos' own time stamps)."""
+
+import warnings
 
 import numpy as np
 import pytest
 
-from jaxhybrid.demos import load_csv, load_npz, make_demonstrations, resample, save_csv, save_npz
+from jaxhybrid.demos import (
+    Demonstrations,
+    DemoSource,
+    load_csv,
+    load_demos,
+    load_npz,
+    make_demonstrations,
+    resample,
+    save_csv,
+    save_hdf5,
+    save_npz,
+)
 from jaxhybrid.errors import InvalidInputError
 
 
@@ -107,10 +121,6 @@ def test_bad_inputs_name_their_field():
 
 # ---------------------------------------------------------------------------------------------
 # Demonstrations fields, DemoSource and load_demos: time base, resampling, normalisation
-
-import warnings  # noqa: E402
-
-from jaxhybrid.demos import Demonstrations, DemoSource, load_demos, save_hdf5  # noqa: E402
 
 
 def test_demonstrations_positional_construction_keeps_working():
