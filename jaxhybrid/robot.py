@@ -9,11 +9,20 @@ Frames: positions are in the model's world frame. COMAN, the paper's robot, live
 :mod:`jaxhybrid.paper.coman`.
 
 Joint limits: limited joints keep their ``range``; unlimited ones get ``-inf``/``+inf``.
+
+Checks at load time (the chain kinematics would silently ignore these): an inverted ``range`` of a
+chain joint and an active equality constraint or a constrained fixed tendon acting on a chain joint
+are refused (:class:`~jaxhybrid.errors.ModelError` naming the element); an MJCF without
+``<compiler angle=...>`` whose every limited hinge range lies within +-0.1 rad gets a
+:class:`~jaxhybrid.errors.ModelWarning` (MuJoCo's default unit for MJCF angles is degrees, so
+ranges written in radians become tiny).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -22,7 +31,7 @@ import mujoco
 import numpy as np
 
 from jaxhybrid._validate import as_finite_array
-from jaxhybrid.errors import InvalidInputError, ModelError, UnknownNameError
+from jaxhybrid.errors import InvalidInputError, ModelError, ModelWarning, UnknownNameError
 
 _SUPPORTED = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _TYPE_NAMES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
@@ -251,6 +260,9 @@ def load_robot(
         chain = sorted(chain, key=path.index)
     if not chain:
         raise ModelError(f"the chain to {ee!r} has no hinge/slide joints; pass joints=... or choose another end-effector")
+    _check_ranges(m, chain, all_joints, where)
+    _check_couplings(m, chain, all_joints, where)
+    _warn_if_degree_ranges(source, m, where)
 
     qpos_held = np.array(m.qpos0, dtype=float)
     for jn, val in (held or {}).items():
@@ -297,6 +309,97 @@ def load_robot(
         qpos_held=qpos_held,
         keyframe_names=keyframe_names,
     )
+
+
+def _check_ranges(m: mujoco.MjModel, chain, all_joints, where: str) -> None:
+    """Refuse a chain joint whose range is inverted (MuJoCo then loads it as unlimited)."""
+    for j in chain:
+        lo, hi = (float(v) for v in m.jnt_range[j])
+        if lo > hi:
+            raise ModelError(f"joint {all_joints[j]!r} in {where} has an inverted range [{lo:g}, {hi:g}] (lower > upper), "
+                             "which MuJoCo loads as an unlimited joint; write range=\"lower upper\"")
+
+
+def _tendon_joints(m: mujoco.MjModel, t: int) -> list[int]:
+    adr, num = int(m.tendon_adr[t]), int(m.tendon_num[t])
+    return [int(m.wrap_objid[w]) for w in range(adr, adr + num) if int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT)]
+
+
+def _check_couplings(m: mujoco.MjModel, chain, all_joints, where: str) -> None:
+    """Refuse constraints that tie chain joints to each other or to a value (the chain ignores them).
+
+    Active joint equalities, tendon equalities and limited fixed tendons that involve a chain joint.
+    """
+    chain_set = set(int(j) for j in chain)
+    eq_names = _names(m, mujoco.mjtObj.mjOBJ_EQUALITY, m.neq)
+    ten_names = _names(m, mujoco.mjtObj.mjOBJ_TENDON, m.ntendon)
+    label = lambda kind, names, i: f"{kind} {names[i]!r}" if names[i] else f"{kind} #{i} (unnamed)"  # noqa: E731
+    hint = "; the chain kinematics cannot follow it: remove it, or leave the coupled joints out of joints=..."
+    for t in range(m.ntendon):
+        joints = [j for j in _tendon_joints(m, t) if j in chain_set]
+        if joints and bool(m.tendon_limited[t]):
+            raise ModelError(f"{label('fixed tendon', ten_names, t)} in {where} limits chain joint(s) "
+                             f"{', '.join(all_joints[j] for j in joints)}{hint}")
+    for e in range(m.neq):
+        if not bool(m.eq_active0[e]):
+            continue
+        kind = int(m.eq_type[e])
+        ids = [int(m.eq_obj1id[e]), int(m.eq_obj2id[e])]
+        if kind == int(mujoco.mjtEq.mjEQ_JOINT):
+            joints = [j for j in ids if j in chain_set]
+        elif kind == int(mujoco.mjtEq.mjEQ_TENDON):
+            joints = [j for t in ids if t >= 0 for j in _tendon_joints(m, t) if j in chain_set]
+        else:
+            continue
+        if joints:
+            raise ModelError(f"{label('equality constraint', eq_names, e)} in {where} couples chain joint(s) "
+                             f"{', '.join(dict.fromkeys(all_joints[j] for j in joints))}{hint}")
+
+
+_SMALL_RANGE = 0.1  # rad; every hinge limit within +-0.1 rad suggests radians read as degrees
+
+
+def _compiler_angle_set(source) -> bool | None:
+    """Whether the MJCF sets ``<compiler angle=...>`` (following ``<include>``); None for URDF/unreadable."""
+    try:
+        if isinstance(source, str) and source.lstrip().startswith("<"):
+            root, base = ET.fromstring(source), Path.cwd()
+        else:
+            root, base = ET.parse(str(source)).getroot(), Path(source).parent
+    except (ET.ParseError, OSError):
+        return None
+    if root.tag != "mujoco":
+        return None  # URDF angles are always radians
+    pending, seen = [(root, base)], set()
+    while pending:
+        node, folder = pending.pop()
+        if any("angle" in c.attrib for c in node.iter("compiler")):
+            return True
+        for inc in node.iter("include"):
+            path = (folder / inc.attrib.get("file", "")).resolve()
+            if path in seen or not path.is_file():
+                continue
+            seen.add(path)
+            try:
+                pending.append((ET.parse(str(path)).getroot(), path.parent))
+            except (ET.ParseError, OSError):
+                continue
+    return False
+
+
+def _warn_if_degree_ranges(source, m: mujoco.MjModel, where: str) -> None:
+    hinges = [j for j in range(m.njnt) if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) and bool(m.jnt_limited[j])]
+    if not hinges:
+        return
+    ranges = np.abs(np.asarray(m.jnt_range[hinges], dtype=float))
+    if np.max(ranges) >= _SMALL_RANGE or _compiler_angle_set(source) is not False:
+        return
+    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, hinges[0]) or f"#{hinges[0]}"
+    lo, hi = m.jnt_range[hinges[0]]
+    warnings.warn(
+        f"{where} has no <compiler angle=...>, so MuJoCo read its angles in degrees, and every hinge range is within "
+        f"+-{_SMALL_RANGE:g} rad (e.g. joint {name!r}: [{lo:.4g}, {hi:.4g}] rad). If the ranges are meant in radians, "
+        "add <compiler angle=\"radian\"/>", ModelWarning, stacklevel=3)
 
 
 def _check_within_limits(field: str, q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names) -> None:

@@ -125,7 +125,7 @@ def test_jit_vmap_and_batch_equivalence(robot):
     np.testing.assert_allclose(b1.q_final, b2.q_final, atol=1e-5)
 
 
-ARM3D = """<mujoco><worldbody><body><joint name="a" axis="0 0 1" range="-3 3"/><geom size=".05"/>
+ARM3D = """<mujoco><compiler angle="radian"/><worldbody><body><joint name="a" axis="0 0 1" range="-3 3"/><geom size=".05"/>
   <body pos="0 0 .2"><joint name="b" axis="0 1 0" range="-3 3"/><geom size=".05"/>
   <body pos=".3 0 0"><joint name="c" axis="0 1 0" range="-3 3"/><geom size=".05"/>
   <site name="tip" pos=".3 0 0"/></body></body></body></worldbody></mujoco>"""

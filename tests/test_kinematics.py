@@ -12,6 +12,7 @@ from jaxhybrid.paper.coman import coman
 # Offsets, quaternions, a slide, a joint anchor, a ref (qpos0 != 0), a held joint and a body ee.
 ODD_XML = """
 <mujoco model="odd">
+  <compiler angle="radian"/>
   <worldbody>
     <body name="b0" pos="0.1 0.2 0.3" quat="0.9 0.1 0.3 0.2">
       <joint name="h0" axis="0.3 0.4 0.5" pos="0.05 0 0.02" range="-2 2" ref="0.3"/>
