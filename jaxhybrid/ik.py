@@ -5,7 +5,18 @@
 
 with the damped pseudo-inverse :math:`J^+ = J^T (J J^T + \\lambda^2 I)^{-1}` and damping only near
 singularities: :math:`\\lambda^2 = (1 - (\\sigma_{min}/\\epsilon)^2)\\,\\lambda_{max}^2` if
-:math:`\\sigma_{min} < \\epsilon`, else 0. By default the Cartesian increment is closed-loop,
+:math:`\\sigma_{min} < \\epsilon`, else 0.
+
+Rank of the task: a row of ``J`` that is numerically zero (squared norm below
+:data:`ZERO_ROW_TOL` times :math:`\\|J\\|_F^2`) is a Cartesian direction the chain cannot move in at
+this posture -- the z row of a planar arm in the x-y plane, always (unless all of J is zero). It is left out of the task:
+:math:`\\sigma_{min}` is taken over the other rows (so a planar arm is not damped at good postures),
+and the row's entry of :math:`J J^T` is replaced by a positive constant, which leaves the step
+unchanged (that row of ``J`` is zero) and keeps the 3x3 solve regular. The damping actually used is
+recorded (:attr:`IKResult.max_damping`). Limitations: only rows along the frame axes are detected (a
+planar arm in a tilted plane is still damped everywhere); and at a posture where a row of a 3-D
+arm's J is *exactly* zero (e.g. stretched exactly along x) that direction is left out too -- the
+step is then still the exact pseudo-inverse, but ``min_sigma`` does not report that direction. By default the Cartesian increment is closed-loop,
 :math:`\\xi_t - fk(q_{t-1})` (equal to eq. 6 when tracking is exact; it removes drift), and the
 open-loop eq.-6 form is ``feedback=False``.
 
@@ -67,8 +78,12 @@ class IKResult(NamedTuple):
         ee_final: (3,) end-effector position at ``q_final``.
         final_error: () :math:`|fk(q_{final}) - path[-1]|` (m).
         max_error: () max over n of :math:`|fk(q[n]) - path[n]|` (m), n = 0..N-1.
-        min_sigma: () smallest :math:`\\sigma_{min}(J)` met over the steps (m).
+        min_sigma: () smallest :math:`\\sigma_{min}` of the task Jacobian met over the steps (m);
+            numerically zero rows of J are left out (see the module docstring).
         max_limit_violation: () largest excursion of q[n] beyond a joint limit (rad or m; 0 if none).
+        max_damping: () largest damping :math:`\\lambda` actually applied over the steps (m; 0 when no
+            step was near a singularity, ``params.damping`` at an exact one). ``None`` from a
+            backend that does not record it.
     """
 
     q_final: jax.Array
@@ -78,6 +93,7 @@ class IKResult(NamedTuple):
     max_error: jax.Array
     min_sigma: jax.Array
     max_limit_violation: jax.Array
+    max_damping: Any = None
 
 
 # ---------------------------------------------------------------- closed-form 3x3 algebra
@@ -85,9 +101,22 @@ class IKResult(NamedTuple):
 # serves one configuration and a batch-last block; sums over joints run along axis 0.
 
 
+def _sum0(x):
+    """Sum over the leading (joint) axis, unrolled into elementwise adds.
+
+    ``jnp.sum(x, axis=0)`` on a batch-last (D, H) block is a column reduction that XLA:CPU compiles
+    very badly for some D: measured on the 7-DoF Sawyer, the batched IK pass cost 170 us per
+    rollout-step with it and about 1 us with the unrolled sum (COMAN, D = 10: 0.8 us either way).
+    """
+    out = x[0]
+    for i in range(1, x.shape[0]):
+        out = out + x[i]
+    return out
+
+
 def _gram(j0, j1, j2):
     """The 6 entries of the symmetric J J^T from the rows of J (each (D, ...))."""
-    s = lambda a, b: jnp.sum(a * b, axis=0)
+    s = lambda a, b: _sum0(a * b)  # noqa: E731
     return s(j0, j0), s(j0, j1), s(j0, j2), s(j1, j1), s(j1, j2), s(j2, j2)
 
 
@@ -102,6 +131,27 @@ def _sym3_min_eig(a00, a01, a02, a11, a12, a22):
     # arccos(r) as atan2: exact at r = +-1 (repeated eigenvalues) and with finite gradients there
     phi = jnp.arctan2(jnp.sqrt(jnp.maximum(1.0 - r * r, _TINY)), r) / 3.0
     return q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
+
+
+ZERO_ROW_TOL = 1e-10
+"""A row k of J with :math:`\\|J_k\\|^2 \\le` ZERO_ROW_TOL :math:`\\|J\\|_F^2` is left out of the task."""
+
+
+def _fill_zero_rows(gram, params: IKParams):
+    """J J^T with every numerically zero row of J (a direction the chain cannot move in) left out.
+
+    Such a row's diagonal entry becomes :math:`\\max(\\|J\\|_F^2, \\epsilon^2)` and its off-diagonal
+    entries 0: it then never sets :math:`\\sigma_{min}` (nor the damping), and the solve stays
+    regular while the step is unchanged (the row of J multiplying that component is zero).
+    Call it before :func:`_sigma_and_lambda2` and the solve.
+    """
+    a00, a01, a02, a11, a12, a22 = gram
+    total = a00 + a11 + a22
+    zero = [(a <= ZERO_ROW_TOL * total) & (total > 0) for a in (a00, a11, a22)]  # J = 0: no task left, sigma = 0
+    fill = jnp.maximum(total, params.singular_threshold ** 2)
+    off = lambda a, i, j: jnp.where(zero[i] | zero[j], 0.0, a)  # noqa: E731
+    diag = lambda a, i: jnp.where(zero[i], fill, a)  # noqa: E731
+    return diag(a00, 0), off(a01, 0, 1), off(a02, 0, 2), diag(a11, 1), off(a12, 1, 2), diag(a22, 2)
 
 
 def _sigma_and_lambda2(gram, params: IKParams):
@@ -126,15 +176,15 @@ def _sym3_adjugate(m00, m01, m02, m11, m12, m22):
 def _dls_step(j0, j1, j2, r, v, dt, params: IKParams):
     """dq = v dt + J^+ (r - J v dt) and sigma_min; rows j* and v are (D, ...), r 3 entries (...)."""
     vdt = v * dt
-    w = [r[0] - jnp.sum(j0 * vdt, axis=0), r[1] - jnp.sum(j1 * vdt, axis=0), r[2] - jnp.sum(j2 * vdt, axis=0)]
-    a00, a01, a02, a11, a12, a22 = gram = _gram(j0, j1, j2)
+    w = [r[0] - _sum0(j0 * vdt), r[1] - _sum0(j1 * vdt), r[2] - _sum0(j2 * vdt)]
+    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(_gram(j0, j1, j2), params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
     y0 = (c00 * w[0] + c01 * w[1] + c02 * w[2]) * inv_det
     y1 = (c01 * w[0] + c11 * w[1] + c12 * w[2]) * inv_det
     y2 = (c02 * w[0] + c12 * w[1] + c22 * w[2]) * inv_det
-    return vdt + j0 * y0[None] + j1 * y1[None] + j2 * y2[None], sigma
+    return vdt + j0 * y0[None] + j1 * y1[None] + j2 * y2[None], sigma, lam2
 
 
 # ---------------------------------------------------------------- public single-example maths
@@ -158,12 +208,15 @@ def damped_pinv(jac: jax.Array, damping: jax.Array, singular_threshold: jax.Arra
         damping: () :math:`\\lambda_{max}`.
         singular_threshold: () :math:`\\epsilon`.
 
+    Numerically zero rows of ``jac`` are left out of the task (module docstring): their column
+    of ``jac_pinv`` is zero and they do not set ``sigma_min``.
+
     Returns:
-        ``(jac_pinv, sigma_min)``: (D, 3) and () the smallest singular value of ``jac``.
+        ``(jac_pinv, sigma_min)``: (D, 3) and () the smallest singular value of the task Jacobian.
     """
     jac = _check_jac(jac)
     params = IKParams(jnp.asarray(damping), jnp.asarray(singular_threshold))
-    a00, a01, a02, a11, a12, a22 = gram = _gram(jac[0], jac[1], jac[2])
+    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(_gram(jac[0], jac[1], jac[2]), params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv = jnp.stack([jnp.stack([c00, c01, c02]), jnp.stack([c01, c11, c12]), jnp.stack([c02, c12, c22])]) / det
@@ -194,7 +247,7 @@ def ik_increment(kin, q: jax.Array, dxi: jax.Array, null_velocity: jax.Array, dt
         ``(dq, sigma_min)``: (D,) and (). Vmappable over every array argument.
     """
     _, jac = kin.fk_and_jacobian(q)
-    dq, sigma = _dls_step(jac[0], jac[1], jac[2], dxi, null_velocity, dt, params)
+    dq, sigma, _ = _dls_step(jac[0], jac[1], jac[2], dxi, null_velocity, dt, params)
     return dq, sigma
 
 
@@ -202,7 +255,11 @@ def _violation(q, lower, upper):
     lower, upper = jnp.asarray(lower, dtype=q.dtype), jnp.asarray(upper, dtype=q.dtype)
     if q.ndim == 2:  # batch-last (D, H)
         lower, upper = lower[:, None], upper[:, None]
-    return jnp.max(jnp.maximum(jnp.maximum(lower - q, q - upper), 0.0), axis=0)
+    beyond = jnp.maximum(jnp.maximum(lower - q, q - upper), 0.0)
+    out = beyond[0]
+    for i in range(1, beyond.shape[0]):  # unrolled max over joints (see _sum0)
+        out = jnp.maximum(out, beyond[i])
+    return out
 
 
 def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, feedback: bool = True,
@@ -233,26 +290,27 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
     q0, path = q0.astype(dtype), path.astype(dtype)
 
     def step(carry, xs):
-        q, min_sigma, max_err2, max_viol = carry
+        q, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
         pos, jac = kin.fk_and_jacobian(q)
         err = pos - prev_target
         r = target - pos if feedback else target - prev_target
         v = nullspace.velocity(theta, s, q).astype(dtype)
-        dq, sigma = _dls_step(jac[0], jac[1], jac[2], r, v, dt, params)
+        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, v, dt, params)
         q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, jnp.sum(err * err)),
-                 jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)))
+                 jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))
         return carry, (q_new if store_trajectory else None)
 
-    init = (q0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0.0, dtype), _violation(q0, kin.lower, kin.upper))
-    (q_final, min_sigma, max_err2, max_viol), qs = jax.lax.scan(step, init, (path[1:], path[:-1], phase[1:]))
+    init = (q0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0.0, dtype), _violation(q0, kin.lower, kin.upper),
+            jnp.asarray(0.0, dtype))
+    (q_final, min_sigma, max_err2, max_viol, max_lam2), qs = jax.lax.scan(step, init, (path[1:], path[:-1], phase[1:]))
     ee_final = kin.fk(q_final)
     final_err2 = jnp.sum((ee_final - path[-1]) ** 2)
     traj = jnp.concatenate([q0[None], qs], axis=0) if store_trajectory else None
     return IKResult(q_final=q_final, q=traj, ee_final=ee_final, final_error=jnp.sqrt(final_err2),
                     max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
-                    max_limit_violation=max_viol)
+                    max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
 
 
 def _chain_fk_jac_batch(kin: ChainKinematics, q: jax.Array):
@@ -296,27 +354,28 @@ def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams,
     velocity = jax.vmap(nullspace.velocity, in_axes=(1, None, 1), out_axes=1)
 
     def step(carry, xs):
-        q, min_sigma, max_err2, max_viol = carry
+        q, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
         pos, (j0, j1, j2) = _chain_fk_jac_batch(kin, q)
         err2 = sum((pos[k] - prev_target[k]) ** 2 for k in range(3))
         r = [target[k] - pos[k] for k in range(3)] if feedback else [target[k] - prev_target[k] for k in range(3)]
         v = velocity(theta_t, s, q).astype(dtype)
-        dq, sigma = _dls_step(j0, j1, j2, r, v, dt, params)
+        dq, sigma, lam2 = _dls_step(j0, j1, j2, r, v, dt, params)
         q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                 jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)))
+                 jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))
         return carry, None
 
-    init = (q, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), _violation(q, kin.lower, kin.upper))
-    (q, min_sigma, max_err2, max_viol), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
+    init = (q, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), _violation(q, kin.lower, kin.upper),
+            jnp.zeros((num,), dtype))
+    (q, min_sigma, max_err2, max_viol, max_lam2), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
     pos, _ = _chain_fk_jac_batch(kin, q)
     ee = jnp.stack(pos, axis=-1)  # (H, 3)
     goal = path[:, -1] if path.ndim == 3 else path[-1][None, :]
     final_err2 = jnp.sum((ee - goal) ** 2, axis=-1)
     return IKResult(q_final=q.T, q=None, ee_final=ee, final_error=jnp.sqrt(final_err2),
                     max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
-                    max_limit_violation=max_viol)
+                    max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
 
 
 # ---------------------------------------------------------------- eager validation

@@ -85,16 +85,16 @@ def test_planar_path_following_and_open_loop():
     start, _ = robot.reference_fk_and_jacobian(robot.q_start)
     n = 100
     path = ik.straight_path(start, start + np.array([-0.2, -0.1, 0.0]), n)  # inwards, away from the stretched singularity
-    # a planar arm's position Jacobian has rank 2 (sigma_min = 0 always), so damping is always on:
-    # keep it small for planar arms
+    # a planar arm's position Jacobian has rank 2 (its z row is zero): the IK leaves that row out of
+    # the task, so the default damping does not act at these good postures
     args = (kin, robot.q_start, path, 0.2 * jnp.ones(3), ConstantVelocity(3), jnp.linspace(1, 0, n), 0.01,
-            ik.make_ik_params(damping=0.005))
+            ik.make_ik_params())
     closed = jax.jit(lambda: ik.ik_pass(*args))()
     opened = jax.jit(lambda: ik.ik_pass(*args, feedback=False))()
     assert closed.q.shape == (n, 3) and float(closed.max_error) < 1e-3
     assert float(opened.max_error) < 5e-3  # drifts (no feedback) but follows
     np.testing.assert_allclose(closed.q[0], robot.q_start)
-    assert float(closed.min_sigma) < 1e-6  # a planar arm's z row is zero: reported, no NaN
+    assert float(closed.min_sigma) > 0.05 and float(closed.max_damping) == 0.0  # in-plane sigma, undamped
 
 
 def test_jit_vmap_and_batch_equivalence(robot):

@@ -131,3 +131,50 @@ def test_degree_ranges_that_are_real_degrees_or_explicit_units_do_not_warn(tmp_p
         path = tmp_path / "main.xml"
         path.write_text(_arm('range="-2.6 2.6"', 'range="-2 2"', compiler='<include file="compiler.xml"/>'))
         load_robot(path, ee="tip")  # the unit is set in an included file
+
+
+# ---------------------------------------------------------------- IK damping (rank of the task)
+
+import jax.numpy as jnp  # noqa: E402
+
+from jaxhybrid import ik  # noqa: E402
+from jaxhybrid.nullspace import ConstantVelocity  # noqa: E402
+from jaxhybrid.robot import planar_arm  # noqa: E402
+
+
+def test_planar_arm_step_is_the_undamped_pseudo_inverse():
+    robot = planar_arm(3)
+    kin, params = robot.chain(), ik.make_ik_params()
+    q = jnp.asarray(robot.q_start, jnp.float32)
+    _, jac = robot.reference_fk_and_jacobian(robot.q_start)
+    dxi = np.array([-0.01, 0.004, 0.0])
+    dq, sigma = ik.ik_increment(kin, q, jnp.asarray(dxi, jnp.float32), jnp.zeros(3), 0.01, params)
+    want = np.linalg.pinv(jac) @ dxi
+    np.testing.assert_allclose(dq, want, rtol=2e-4, atol=1e-7)  # full damping was ~4 % off
+    np.testing.assert_allclose(sigma, np.linalg.svd(jac[:2], compute_uv=False).min(), rtol=1e-4)
+    pinv, _ = ik.damped_pinv(jnp.asarray(jac, jnp.float32), params.damping, params.singular_threshold)
+    np.testing.assert_allclose(pinv, np.linalg.pinv(jac), atol=2e-5)
+
+
+def _planar_pass(robot, q0, offset, batch=False):
+    start, _ = robot.reference_fk_and_jacobian(q0)
+    path = ik.straight_path(start, start + np.asarray(offset), 20)
+    fn = ik.ik_pass_batch_checked if batch else ik.ik_pass_checked
+    theta = np.zeros((2, robot.num_dofs)) if batch else np.zeros(robot.num_dofs)
+    return fn(robot.chain(), q0, path, theta, ConstantVelocity(robot.num_dofs), np.linspace(1, 0, 20), 0.01)
+
+
+def test_ik_records_the_damping_used():
+    robot = planar_arm(3)
+    good = _planar_pass(robot, robot.q_start, [-0.1, -0.05, 0.0])
+    assert float(good.max_damping) == 0.0 and float(good.min_sigma) > 0.1 and float(good.final_error) < 1e-4
+    batch = _planar_pass(robot, robot.q_start, [-0.1, -0.05, 0.0], batch=True)
+    np.testing.assert_array_equal(batch.max_damping, [0.0, 0.0])
+    # nearly stretched, pulled outwards: the real singularity is still damped, and recorded
+    q_near = np.array([0.02, 0.01, 0.01])
+    stretched = _planar_pass(robot, q_near, [0.05, 0.0, 0.0])
+    params = ik.make_ik_params()
+    assert 0.0 < float(stretched.max_damping) <= float(params.damping) + 1e-7
+    assert float(stretched.min_sigma) < float(params.singular_threshold)
+    batch = _planar_pass(robot, q_near, [0.05, 0.0, 0.0], batch=True)
+    np.testing.assert_allclose(batch.max_damping, float(stretched.max_damping), rtol=1e-5)
