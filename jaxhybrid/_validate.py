@@ -27,8 +27,10 @@ def is_tracer(value) -> bool:
     return isinstance(value, jax.core.Tracer)
 
 
-def _describe_shape(shape) -> tuple:
-    return tuple("*" if s is None else s for s in shape)
+def _describe_shape(shape) -> str:
+    """``(None, 3)`` -> ``"(*, 3)"`` (``*``: any size)."""
+    items = ["*" if s is None else str(s) for s in shape]
+    return "(" + ", ".join(items) + (",)" if len(items) == 1 else ")")
 
 
 def check_shape(field: str, value, shape: tuple):

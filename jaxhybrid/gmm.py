@@ -100,8 +100,7 @@ class EMConfig:
     tol: float = 1e-6
 
     def __post_init__(self):
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
-            raise InvalidInputError("max_iter", f"must be an integer >= 1, got {self.max_iter!r}")
+        object.__setattr__(self, "max_iter", integer("max_iter", self.max_iter, minimum=1))
         if not (isinstance(self.tol, (int, float, np.floating)) and math.isfinite(self.tol) and self.tol >= 0):
             raise InvalidInputError("tol", f"must be a finite number >= 0, got {self.tol!r}")
 

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import cho_solve, solve_triangular
 
+from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import GMM
 
 Array = jax.Array
@@ -65,9 +66,9 @@ class GMRResult(NamedTuple):
 def _split_dims(dim: int, in_dims: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     in_idx = np.asarray(tuple(in_dims), dtype=int).reshape(-1)
     if in_idx.size == 0 or in_idx.size >= dim or len(set(in_idx.tolist())) != in_idx.size:
-        raise ValueError(f"in_dims must be distinct and leave at least one output of {dim} dims, got {in_dims}")
+        raise InvalidInputError("in_dims", f"must be distinct and leave at least one output of {dim} dims, got {in_dims}")
     if np.any(in_idx < 0) or np.any(in_idx >= dim):
-        raise ValueError(f"in_dims {in_dims} out of range for a {dim}-dimensional mixture")
+        raise InvalidInputError("in_dims", f"{in_dims} out of range for a {dim}-dimensional mixture")
     out_idx = np.setdiff1d(np.arange(dim), in_idx)
     return in_idx, out_idx
 

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid._validate import as_finite_array, positive
+from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.kinematics import ChainKinematics, fk_jacobian_lists
 
@@ -64,8 +64,8 @@ def make_ik_params(damping: float = 0.05, singular_threshold: float = 0.04) -> I
         >>> make_ik_params().damping.item()
         0.05000000074505806
     """
-    d = positive("damping", damping, allow_zero=True)
-    e = positive("singular_threshold", singular_threshold)
+    d = positive("damping", scalar("damping", damping), allow_zero=True)
+    e = positive("singular_threshold", scalar("singular_threshold", singular_threshold))
     return IKParams(jnp.asarray(d, dtype=float), jnp.asarray(e, dtype=float))
 
 
@@ -405,7 +405,7 @@ def check_ik_inputs(kin, q0, path, theta, nullspace, phase, dt, *, batched: bool
             if not axis_ok and arr.shape[0] != theta.shape[0]:
                 raise InvalidInputError(name, f"leading axis {arr.shape[0]} != H = {theta.shape[0]} of thetas")
     phase = as_finite_array("phase", phase, shape=(num_steps,))
-    dt = positive("dt", dt)
+    dt = positive("dt", scalar("dt", dt))
     return q0, path, theta, phase, dt
 
 
@@ -426,8 +426,6 @@ def straight_path(start, goal, num_steps: int) -> np.ndarray:
     """(N, 3) straight line from ``start`` to ``goal`` with a smooth (minimum-jerk) time law."""
     start = as_finite_array("start", start, shape=(3,))
     goal = as_finite_array("goal", goal, shape=(3,))
-    if not isinstance(num_steps, (int, np.integer)) or num_steps < 2:
-        raise InvalidInputError("num_steps", f"must be an integer >= 2, got {num_steps!r}")
-    t = np.linspace(0.0, 1.0, int(num_steps))
+    t = np.linspace(0.0, 1.0, integer("num_steps", num_steps, minimum=2))
     s = 10 * t**3 - 15 * t**4 + 6 * t**5
     return start + s[:, None] * (goal - start)

@@ -18,12 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 
 
-def _check_dofs(num_dofs) -> None:
-    if not isinstance(num_dofs, (int, np.integer)) or isinstance(num_dofs, bool) or num_dofs < 1:
-        raise InvalidInputError("num_dofs", f"must be a positive integer, got {num_dofs!r}")
+def _check_dofs(num_dofs) -> int:
+    return integer("num_dofs", num_dofs, minimum=1)
 
 
 def _check_theta(theta: jax.Array, num_params: int, name: str) -> jax.Array:
@@ -40,7 +40,7 @@ class ConstantVelocity:
     num_dofs: int
 
     def __post_init__(self):
-        _check_dofs(self.num_dofs)
+        object.__setattr__(self, "num_dofs", _check_dofs(self.num_dofs))
 
     @property
     def num_params(self) -> int:
@@ -73,11 +73,10 @@ class RBFVelocity:
     width: float | None = None
 
     def __post_init__(self):
-        _check_dofs(self.num_dofs)
-        if not isinstance(self.num_basis, (int, np.integer)) or self.num_basis < 1:
-            raise InvalidInputError("num_basis", f"must be a positive integer, got {self.num_basis!r}")
-        if self.width is not None and not (np.isfinite(self.width) and self.width > 0):
-            raise InvalidInputError("width", f"must be positive and finite, got {self.width!r}")
+        object.__setattr__(self, "num_dofs", _check_dofs(self.num_dofs))
+        object.__setattr__(self, "num_basis", integer("num_basis", self.num_basis, minimum=1))
+        if self.width is not None:
+            object.__setattr__(self, "width", float(positive("width", scalar("width", self.width))))
 
     @property
     def num_params(self) -> int:
@@ -114,14 +113,11 @@ class PostureAttractor:
     q_preferred: tuple
 
     def __post_init__(self):
-        _check_dofs(self.num_dofs)
-        if not (np.isfinite(self.gain) and self.gain > 0):
-            raise InvalidInputError("gain", f"must be positive and finite, got {self.gain!r}")
-        qp = np.asarray(self.q_preferred, dtype=float).reshape(-1)
-        if qp.shape != (self.num_dofs,) or not np.all(np.isfinite(qp)):
-            raise InvalidInputError("q_preferred", f"expected {self.num_dofs} finite values, got {self.q_preferred!r}")
+        object.__setattr__(self, "num_dofs", _check_dofs(self.num_dofs))
+        gain = float(positive("gain", scalar("gain", self.gain)))
+        qp = as_finite_array("q_preferred", self.q_preferred, shape=(self.num_dofs,))
         object.__setattr__(self, "q_preferred", tuple(float(v) for v in qp))
-        object.__setattr__(self, "gain", float(self.gain))
+        object.__setattr__(self, "gain", gain)
 
     @property
     def num_params(self) -> int:

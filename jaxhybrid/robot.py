@@ -30,7 +30,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from jaxhybrid._validate import as_finite_array
+from jaxhybrid._validate import as_finite_array, integer
 from jaxhybrid.errors import InvalidInputError, ModelError, ModelWarning, UnknownNameError
 
 _SUPPORTED = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
@@ -107,6 +107,12 @@ class Robot:
     def check_q(self, q, field: str = "q") -> np.ndarray:
         """Validate a joint vector eagerly: finite, shape (D,)."""
         return as_finite_array(field, q, shape=(self.num_dofs,))
+
+    def check_posture(self, q, field: str = "q_start") -> np.ndarray:
+        """Validate a posture eagerly: finite, shape (D,) and within the joint limits (names the joints)."""
+        q = self.check_q(q, field)
+        _check_within_limits(field, q, self.lower, self.upper, self.joint_names)
+        return q
 
     def reference_fk_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position (3,) and position Jacobian (3, D) from MuJoCo C, float64.
@@ -428,6 +434,5 @@ def planar_arm(num_links: int = 3) -> Robot:
 
     ``q_start`` bends every joint by 0.4 rad (away from the stretched singularity).
     """
-    if not isinstance(num_links, (int, np.integer)) or num_links < 1:
-        raise InvalidInputError("num_links", f"must be a positive integer, got {num_links!r}")
-    return load_robot(planar_xml(int(num_links)), ee="ee", q_start=np.full(int(num_links), 0.4))
+    num_links = integer("num_links", num_links, minimum=1)
+    return load_robot(planar_xml(num_links), ee="ee", q_start=np.full(num_links, 0.4))
