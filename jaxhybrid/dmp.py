@@ -80,8 +80,8 @@ def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv
     Args:
         dim: number of DMP dimensions D >= 1.
         tau: temporal scaling > 0 (the movement duration, in seconds).
-        alpha: phase decay > 0 (default 4: :math:`s(\\tau) \\approx 0.018`, see the module docstring).
-        kp: stiffness > 0, scalar or (D,) (default 100).
+        alpha: phase decay in (0, 40] (default 4: :math:`s(\\tau) \\approx 0.018`, see the module docstring).
+        kp: stiffness > 0, scalar or (D,) (default 400, see the module docstring).
         kv: damping > 0, scalar or (D,); ``None`` gives the critically damped :math:`2\\sqrt{K^p}`.
         dt: integration step > 0 (seconds), at most ``tau``, and small enough for the Euler scheme
             to be stable with these gains (checked: spectral radius of the step map <= 1).
@@ -96,6 +96,9 @@ def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv
     for name, value in (("tau", tau), ("alpha", alpha), ("dt", dt)):
         scalar(name, value)
         positive(name, value)
+    if float(alpha) > _MAX_ALPHA:
+        raise InvalidInputError("alpha", f"= {float(alpha):g} makes the phase s(tau) = exp(-alpha) ~ {np.exp(-float(alpha)):.1e}: the "
+                                         f"extracted forcing (divided by s) overflows float32; use alpha <= {_MAX_ALPHA:g} (default 4)")
     if float(dt) > float(tau):
         raise InvalidInputError("dt", f"is {float(dt):g} s, longer than the movement duration tau = {float(tau):g} s "
                                       "(a DMP needs many steps per movement; use dt = tau / (N - 1))")
@@ -114,6 +117,9 @@ def make_dmp_params(dim: int, *, tau=7.0, alpha=DEFAULT_ALPHA, kp=DEFAULT_KP, kv
         tau=jnp.asarray(tau, f), alpha=jnp.asarray(alpha, f), kp=jnp.asarray(kp_arr, f), kv=jnp.asarray(kv_arr, f),
         dt=jnp.asarray(dt, f),
     )
+
+
+_MAX_ALPHA = 40.0  # 1/s(tau) = e^40 ~ 2e17: far beyond any useful phase decay, still finite in float32
 
 
 def _check_euler_stable(tau: float, dt: float, kp: np.ndarray, kv: np.ndarray) -> None:

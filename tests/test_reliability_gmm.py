@@ -117,6 +117,7 @@ def test_gmm_init_errors_name_the_component():
     ({"tau": -1.0, "dt": 0.01}, "tau", "positive"),
     ({"tau": [1.0, 2.0], "dt": 0.01}, "tau", "dimensions"),
     ({"tau": True, "dt": 0.01}, "tau", "number"),
+    ({"tau": 1.0, "dt": 0.01, "alpha": 100.0}, "alpha", "overflows float32"),
 ])
 def test_dmp_params_name_the_field(kwargs, field, text):
     with pytest.raises(InvalidInputError, match=text) as exc:
