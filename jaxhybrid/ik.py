@@ -339,6 +339,8 @@ def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams,
     Returns:
         :class:`IKResult` with leading axis H and ``q = None``.
     """
+    if getattr(kin, "backend", None) == "pallas":  # jaxhybrid.pallas_ik.PallasKinematics: the single-kernel rollout
+        return kin.ik_pass_batch(q0, path, thetas, nullspace, phase, dt, params, feedback=feedback)
     thetas, q0, path, phase = jnp.asarray(thetas), jnp.asarray(q0), jnp.asarray(path), jnp.asarray(phase)
     if thetas.ndim != 2:
         raise InvalidInputError("thetas", f"expected shape (H, P), got {thetas.shape}")

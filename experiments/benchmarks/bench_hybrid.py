@@ -2,6 +2,7 @@
 
     python experiments/benchmarks/bench_hybrid.py --goals 1 8 --updates 10 --out hybrid_cpu.json
     python experiments/benchmarks/bench_hybrid.py --goals 1024 --updates 250      # the GPU figure
+    python experiments/benchmarks/bench_hybrid.py --goals 1 1024 --updates 250 --backend pallas
 
 Reports compile time separately, the median wall time of ``--repeats`` runs after warm-up, and
 rollout-steps per second = B * (H + 1) * U * N / wall (N = 700 IK steps per rollout; the cost's
@@ -24,9 +25,27 @@ def main():
     ap.add_argument("--rollouts", type=int, default=32)
     ap.add_argument("--updates", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--backend", choices=["chain", "pallas"], nargs="+", default=["chain"])
+    ap.add_argument("--max-timed-s", type=float, default=None,
+                    help="stop repeating once the timed runs of one size took this long (at least one run)")
+    ap.add_argument("--block-lanes", type=int, default=128, help="Pallas: rollouts per kernel program")
+    ap.add_argument("--num-warps", type=int, default=4, help="Pallas: warps per kernel program")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    optimise, center, num_steps = build(args.rollouts, args.updates)
+    rows = []
+    for backend in args.backend:
+        rows += run_backend(args, backend)
+    env = env_info()
+    env.update(device=str(jax.devices()[0]), platform=jax.default_backend(), jax=jax.__version__)
+    result = {"env": env, "rows": rows}
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(result, fh, indent=2)
+
+
+def run_backend(args, backend):
+    opts = dict(block_lanes=args.block_lanes, num_warps=args.num_warps) if backend == "pallas" else {}
+    optimise, center, num_steps = build(args.rollouts, args.updates, backend, **opts)
     rows = []
     for b in args.goals:
         goals = random_goals(center, b)
@@ -36,20 +55,19 @@ def main():
         compile_s = time.perf_counter() - t0
         jax.block_until_ready(compiled(keys, goals))
         walls = []
-        for _ in range(args.repeats):
+        for _ in range(max(1, args.repeats)):
             t0 = time.perf_counter()
             jax.block_until_ready(compiled(keys, goals))
             walls.append(time.perf_counter() - t0)
+            if args.max_timed_s is not None and sum(walls) >= args.max_timed_s:
+                break
         wall = float(np.median(walls))
         steps = b * (args.rollouts + 1) * args.updates * num_steps
-        row = {"goals": b, "rollouts": args.rollouts, "updates": args.updates, "compile_s": compile_s,
-               "wall_s": wall, "rollout_steps_per_s": steps / wall, "ns_per_rollout_step": wall / steps * 1e9}
+        row = {"backend": backend, **opts, "goals": b, "rollouts": args.rollouts, "updates": args.updates, "compile_s": compile_s,
+               "wall_s": wall, "walls_s": walls, "rollout_steps_per_s": steps / wall, "ns_per_rollout_step": wall / steps * 1e9}
         rows.append(row)
         print(json.dumps(row), flush=True)
-    result = {"env": env_info(), "rows": rows}
-    if args.out:
-        with open(args.out, "w") as fh:
-            json.dump(result, fh, indent=2)
+    return rows
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Shared set-up of the hybrid benchmarks: the paper's hand-shake model and a batched search."""
 
+import functools
 import os
 import sys
 
@@ -14,9 +15,21 @@ from jaxhybrid.paper.experiment import DEFAULTS, make_goal_search, make_nullspac
 from jaxhybrid.search import SearchConfig, make_search_params  # noqa: E402
 
 
-def build(num_rollouts=32, num_updates=250):
+@functools.lru_cache(maxsize=1)
+def _setup():
     cfg = merge(DEFAULTS, {})
-    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg)
+    return cfg, setup(cfg)
+
+
+def build(num_rollouts=32, num_updates=250, backend="chain", **kernel_options):
+    """``backend``: "chain" (XLA, the default) or "pallas" (the IK pass as one kernel, jaxhybrid.pallas_ik)."""
+    cfg, (robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig) = _setup()
+    if backend == "pallas":
+        from jaxhybrid.pallas_ik import PallasKinematics  # noqa: E402
+
+        kin = PallasKinematics.from_chain(kin, **kernel_options)
+    elif backend != "chain":
+        raise ValueError(f"backend: unknown {backend!r}; valid: chain, pallas")
     nspace = make_nullspace(cfg["nullspace"], robot)
     sparams = make_search_params(nspace.num_params, c=3.0, sigma_eps=1e-4)
     sconfig = SearchConfig(num_rollouts, num_updates)

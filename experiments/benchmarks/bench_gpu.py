@@ -1,0 +1,340 @@
+"""All GPU figures of issue 12 in one command: the Pallas IK kernel (checked against the chain
+backend, then timed), ``bench_ik.py`` (chain, MJX) and ``bench_hybrid.py`` (chain, Pallas).
+
+    python experiments/benchmarks/bench_gpu.py --out $OUT --budget 560 \
+        --sections env pallas_check pallas_ik hybrid bench_ik_chain bench_ik_mjx
+
+Each section writes its JSON under ``--out`` as soon as it ends; a section is skipped (and listed
+as such) when the remaining time budget is too small for it. The existing benchmarks run as
+subprocesses with their own time limits. The correctness section asserts, on the device itself,
+that the kernel matches the chain backend to 1e-4 rad in every joint and 1e-5 m in the final hand
+position (float32); the command exits non-zero if that fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+HERE = Path(__file__).resolve().parent
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxhybrid import ik  # noqa: E402
+from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity  # noqa: E402
+from jaxhybrid.pallas_ik import PallasKinematics  # noqa: E402
+
+T0 = time.perf_counter()
+TOL_Q, TOL_X = 1e-4, 1e-5
+SMOKE = False  # --smoke: tiny sizes, to check the script itself on a CPU
+
+
+def remaining(budget):
+    return budget - (time.perf_counter() - T0)
+
+
+def _median(fn, runs):
+    jax.block_until_ready(fn())  # warm-up
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t)
+    return float(np.median(times)), [float(x) for x in times]
+
+
+def _data_dir():
+    for d in (ROOT / ".devdata", Path(os.environ.get("JAXHYBRID_SHARED", ROOT.parent / "shared")) / "data"):
+        if (d / "menagerie-panda-kinematic").is_dir():
+            return d
+    return None
+
+
+def robots():
+    from jaxhybrid.paper.coman import coman
+    from jaxhybrid.robot import load_robot
+
+    out = {"coman": coman()}
+    data = _data_dir()
+    if data is not None:
+        out["panda"] = load_robot(data / "menagerie-panda-kinematic" / "panda_nohand_kinematic.xml", ee="attachment_site")
+        out["iiwa14"] = load_robot(data / "menagerie-iiwa14-kinematic" / "iiwa14_kinematic.xml", ee="attachment_site")
+    return out
+
+
+def nullspaces(robot):
+    d = robot.num_dofs
+    qp = tuple(np.asarray(robot.q_start, float) + 0.2)
+    return {"constant": ConstantVelocity(d), "rbf": RBFVelocity(d, 5), "posture": PostureAttractor(d, 1.5, qp)}
+
+
+def start_posture(robot):
+    """q_start bent by +-0.3 rad a joint (away from the stretched, singular mid-range posture of some arms)."""
+    q = np.asarray(robot.q_start, float) + 0.3 * (-1.0) ** np.arange(robot.num_dofs)
+    lo, hi = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    return np.clip(q, np.where(np.isfinite(lo), lo + 0.05, -np.inf), np.where(np.isfinite(hi), hi - 0.05, np.inf))
+
+
+def case(robot, n, h, nspace, seed=0, offset=(0.06, -0.05, 0.04), scale=0.3):
+    q_start = start_posture(robot)
+    start, _ = robot.reference_fk_and_jacobian(q_start)
+    path = ik.straight_path(start, np.asarray(start) + np.asarray(offset), n)
+    rng = np.random.default_rng(seed)
+    thetas = scale * rng.standard_normal((h, nspace.num_params))
+    return (jnp.asarray(q_start, jnp.float32), jnp.asarray(path, jnp.float32), jnp.asarray(thetas, jnp.float32),
+            jnp.linspace(1.0, 0.0, n, dtype=jnp.float32))
+
+
+def env_section():
+    info = dict(jax=jax.__version__, jaxlib=getattr(jax.lib, "__version__", None), devices=[str(d) for d in jax.devices()],
+                platform=jax.default_backend(), dtype="float32", python=sys.version.split()[0])
+    try:
+        smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version,memory.total,clocks.max.sm",
+                              "--format=csv,noheader"], capture_output=True, text=True, timeout=30).stdout.strip()
+        info["nvidia_smi"] = smi
+    except Exception as e:  # noqa: BLE001
+        info["nvidia_smi"] = f"unavailable: {e}"
+    try:
+        import jaxlib
+
+        info["jaxlib"] = jaxlib.__version__
+    except Exception:  # noqa: BLE001
+        pass
+    return info
+
+
+def pallas_check_section(kernel_opts):
+    """Kernel vs chain on every robot and null-space parameterisation (+ open loop, + vmapped goals)."""
+    rows, ok = [], True
+    params = ik.make_ik_params()
+    for rname, robot in robots().items():
+        chain = robot.chain()
+        pk = PallasKinematics.from_chain(chain, **kernel_opts)
+        for nname, nspace in nullspaces(robot).items():
+            if SMOKE and nname != "constant":
+                continue
+            for feedback in ((True, False) if nname == "constant" else (True,)):
+                steps, lanes = (30, 8) if SMOKE else (700, 256)
+                q0, path, thetas, phase = case(robot, steps, lanes, nspace, seed=len(rows))
+                row = dict(robot=rname, nullspace=nname, feedback=feedback, steps=steps, H=lanes)
+                try:
+                    f = lambda k, th: ik.ik_pass_batch(k, q0, path, th, nspace, phase, 0.01, params, feedback=feedback)  # noqa: E731
+                    a = jax.jit(lambda th: f(chain, th))(thetas)
+                    t = time.perf_counter()
+                    b = jax.jit(lambda th: f(pk, th))(thetas)
+                    jax.block_until_ready(b)
+                    row["kernel_compile_and_run_s"] = time.perf_counter() - t
+                    row.update(max_dq=float(jnp.max(jnp.abs(a.q_final - b.q_final))),
+                               max_dx=float(jnp.max(jnp.abs(a.ee_final - b.ee_final))),
+                               max_dsigma=float(jnp.max(jnp.abs(a.min_sigma - b.min_sigma))),
+                               max_d_final_error=float(jnp.max(jnp.abs(a.final_error - b.final_error))),
+                               max_d_violation=float(jnp.max(jnp.abs(a.max_limit_violation - b.max_limit_violation))),
+                               finite=bool(jnp.all(jnp.isfinite(b.q_final))))
+                    row["pass"] = row["finite"] and row["max_dq"] <= TOL_Q and row["max_dx"] <= TOL_X
+                except Exception as e:  # noqa: BLE001
+                    row.update(error=f"{type(e).__name__}: {e}"[:2000], traceback=traceback.format_exc()[-3000:])
+                    row["pass"] = False
+                ok &= row["pass"]
+                rows.append(row)
+                print(json.dumps({k: v for k, v in row.items() if k != "traceback"}), flush=True)
+    # vmapped over goals (per-goal paths: the lane-folding batching rule)
+    robot = robots()["coman"]
+    chain, pk = robot.chain(), PallasKinematics.from_chain(robot.chain(), **kernel_opts)
+    nspace = nullspaces(robot)["rbf"]
+    n = 30 if SMOKE else 700
+    q0, path, thetas, phase = case(robot, n, 33, nspace, seed=99)
+    goals = 8
+    paths = path[None] + jnp.linspace(-0.03, 0.03, goals)[:, None, None] * jnp.linspace(0.0, 1.0, n)[None, :, None]
+    th_b = thetas[None] * jnp.linspace(0.5, 1.5, goals)[:, None, None]
+    row = dict(robot="coman", nullspace="rbf", feedback=True, steps=n, H=33, goals=goals, vmapped=True)
+    try:
+        g = lambda k: jax.jit(jax.vmap(lambda p, th: ik.ik_pass_batch(k, q0, p, th, nspace, phase, 0.01, params)))(paths, th_b)  # noqa: E731
+        a, b = g(chain), g(pk)
+        row.update(max_dq=float(jnp.max(jnp.abs(a.q_final - b.q_final))),
+                   max_dx=float(jnp.max(jnp.abs(a.ee_final - b.ee_final))))
+        row["pass"] = row["max_dq"] <= TOL_Q and row["max_dx"] <= TOL_X
+    except Exception as e:  # noqa: BLE001
+        row.update(error=f"{type(e).__name__}: {e}"[:2000], traceback=traceback.format_exc()[-3000:], **{"pass": False})
+    ok &= row["pass"]
+    rows.append(row)
+    print(json.dumps({k: v for k, v in row.items() if k != "traceback"}), flush=True)
+    return dict(tolerance=dict(q_rad=TOL_Q, x_m=TOL_X), all_pass=bool(ok), rows=rows), ok
+
+
+def pallas_ik_section(budget, runs=5):
+    """IK-pass throughput: kernel (several launch shapes) vs chain, COMAN, 700 steps."""
+    from jaxhybrid.paper.coman import coman
+
+    robot = coman()
+    chain = robot.chain()
+    params = ik.make_ik_params()
+    nspace = ConstantVelocity(10)
+    n = 30 if SMOKE else 700
+    rows = []
+
+    def record(name, kin, h, goals=None, extra=None):
+        if remaining(budget) < 20:
+            rows.append(dict(variant=name, H=h, goals=goals, skipped="time budget"))
+            return
+        q0, path, thetas, phase = case(robot, n, h, nspace, scale=0.05)
+        row = dict(variant=name, H=h, goals=goals or 1, **(extra or {}))
+        try:
+            if goals:
+                paths = path[None] + jnp.linspace(-0.03, 0.03, goals)[:, None, None] * jnp.linspace(0.0, 1.0, n)[None, :, None]
+                th_b = jnp.broadcast_to(thetas[None], (goals,) + thetas.shape) * jnp.linspace(0.5, 1.5, goals)[:, None, None]
+                fn = jax.jit(jax.vmap(lambda p, th: ik.ik_pass_batch(kin, q0, p, th, nspace, phase, 0.01, params)))
+                args = (paths, th_b)
+            else:
+                fn = jax.jit(lambda th: ik.ik_pass_batch(kin, q0, path, th, nspace, phase, 0.01, params))
+                args = (thetas,)
+            t = time.perf_counter()
+            compiled = fn.lower(*args).compile()
+            row["compile_s"] = time.perf_counter() - t
+            run, all_runs = _median(lambda: compiled(*args), runs)
+            res = compiled(*args)
+            lanes = h * (goals or 1)
+            row.update(run_s=run, runs_s=all_runs, us_per_step=run / (n - 1) * 1e6,
+                       ns_per_rollout_step=run / (n - 1) / lanes * 1e9, rollout_steps_per_s=lanes * (n - 1) / run,
+                       max_final_error_m=float(jnp.max(res.final_error)))
+        except Exception as e:  # noqa: BLE001
+            row.update(error=f"{type(e).__name__}: {e}"[:1500])
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+
+    # launch-shape sweep at the hybrid size (1024 goals x 33 rollouts = 33792 lanes)
+    big_goals = 4 if SMOKE else 1024
+    sweep = ((128, 4), (32, 1)) if SMOKE else ((128, 4), (32, 1), (64, 2), (256, 4))
+    for bl, nw in sweep:
+        record("pallas", PallasKinematics.from_chain(chain, block_lanes=bl, num_warps=nw), 33, goals=big_goals,
+               extra=dict(block_lanes=bl, num_warps=nw))
+    best = min((r for r in rows if "run_s" in r), key=lambda r: r["run_s"], default=None)
+    bl, nw = (best["block_lanes"], best["num_warps"]) if best else (128, 4)
+    pk = PallasKinematics.from_chain(chain, block_lanes=bl, num_warps=nw)
+    pk_small = PallasKinematics.from_chain(chain, block_lanes=32, num_warps=1)
+    record("chain", chain, 33, goals=big_goals)
+    for h in (1, 33):
+        record("pallas", pk_small, h, extra=dict(block_lanes=32, num_warps=1))
+        record("chain", chain, h)
+    for h in ((256,) if SMOKE else (1024, 32768, 262144, 1048576)):
+        record("pallas", pk, h, extra=dict(block_lanes=bl, num_warps=nw))
+    # (the chain at large H: bench_ik_chain, same machine)
+    return dict(robot="coman", steps=n, nullspace="ConstantVelocity", best_launch=dict(block_lanes=bl, num_warps=nw),
+                rows=rows), (bl, nw)
+
+
+def subprocess_section(cmd, timeout, out_json):
+    t = time.perf_counter()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=str(ROOT))
+        rc, stdout, stderr = proc.returncode, proc.stdout, proc.stderr
+    except subprocess.TimeoutExpired as e:
+        rc = "timeout"
+        stdout = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+        stderr = e.stderr.decode() if isinstance(e.stderr, bytes) else (e.stderr or "")
+    result = dict(cmd=cmd, rc=rc, wall_s=time.perf_counter() - t, stdout_tail=stdout[-4000:], stderr_tail=stderr[-3000:])
+    if out_json and Path(out_json).exists():
+        result["result"] = json.loads(Path(out_json).read_text())
+        Path(out_json).unlink()
+    else:  # keep the JSON rows printed so far (a timed-out run)
+        result["rows_printed"] = [json.loads(line) for line in stdout.splitlines() if line.startswith("{")]
+    print(f"[{cmd[1]} rc={rc} {result['wall_s']:.0f}s]\n{stdout[-1500:]}\n{stderr[-800:]}", flush=True)
+    return result
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default=os.environ.get("OUT", "."))
+    ap.add_argument("--budget", type=float, default=560.0, help="seconds for the whole command")
+    ap.add_argument("--sections", nargs="+", default=["env", "pallas_check", "pallas_ik", "hybrid", "bench_ik_chain",
+                                                        "bench_ik_mjx"])
+    ap.add_argument("--hybrid-backends", nargs="+", default=["pallas", "chain"])
+    ap.add_argument("--hybrid-goals", type=int, nargs="+", default=[1, 1024])
+    ap.add_argument("--hybrid-updates", type=int, default=250)
+    ap.add_argument("--tag", default="gpu")
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes (checks the script on a CPU)")
+    args = ap.parse_args()
+    global SMOKE
+    SMOKE = args.smoke
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {"sections": {}}
+    path = out / f"{args.tag}_results.json"
+    ok = True
+    launch = (128, 4)
+
+    def save():
+        path.write_text(json.dumps(results, indent=1, default=str))
+
+    # minimum seconds each section needs to be started
+    need = dict(env=1, pallas_check=60, pallas_ik=60, hybrid=60, bench_ik_chain=60, bench_ik_mjx=40)
+    py = sys.executable
+    for sec in args.sections:
+        left = remaining(args.budget)
+        if left < need.get(sec, 30):
+            results["sections"][sec] = dict(skipped=f"only {left:.0f} s of the budget left")
+            save()
+            continue
+        t = time.perf_counter()
+        print(f"=== {sec} ({left:.0f} s left)", flush=True)
+        try:
+            if sec == "env":
+                results["sections"][sec] = env_section()
+            elif sec == "pallas_check":
+                results["sections"][sec], good = pallas_check_section(dict(block_lanes=128, num_warps=4))
+                ok &= good
+            elif sec == "pallas_ik":
+                results["sections"][sec], launch = pallas_ik_section(args.budget)
+            elif sec == "hybrid":
+                tmp = out / f"_{sec}.json"
+                cmd = [py, str(HERE / "bench_hybrid.py"), "--goals", *map(str, args.hybrid_goals), "--updates",
+                       str(args.hybrid_updates), "--repeats", "3", "--max-timed-s", "12", "--backend",
+                       *args.hybrid_backends, "--out", str(tmp), "--block-lanes", str(launch[0]),
+                       "--num-warps", str(launch[1])]
+                budget_here = remaining(args.budget) - (150 if "bench_ik_chain" in args.sections else 15)
+                results["sections"][sec] = subprocess_section(cmd, max(60, budget_here), tmp)
+            elif sec == "bench_ik_chain":
+                tmp = out / "_bench_ik_chain.json"
+                cmd = [py, str(HERE / "bench_ik.py"), "--backend", "chain", "--runs", "3", "--H", "1", "16", "1024",
+                       "4096", "32768", "262144", "1048576", "--out", str(tmp)]
+                results["sections"][sec] = subprocess_section(cmd, min(240, max(30, remaining(args.budget) - 15)), tmp)
+            elif sec == "bench_ik_mjx":
+                tmp = out / "_bench_ik_mjx.json"
+                cmd = [py, str(HERE / "bench_ik.py"), "--backend", "mjx", "--runs", "1", "--H", "1", "64", "1024",
+                       "--mjx-max-H", "1024", "--out", str(tmp)]
+                results["sections"][sec] = subprocess_section(cmd, max(30, remaining(args.budget) - 10), tmp)
+            else:
+                results["sections"][sec] = dict(error=f"unknown section {sec!r}")
+        except Exception as e:  # noqa: BLE001
+            results["sections"][sec] = dict(error=f"{type(e).__name__}: {e}", traceback=traceback.format_exc()[-3000:])
+            ok = False if sec == "pallas_check" else ok
+        results["sections"][sec]["section_wall_s"] = time.perf_counter() - t
+        save()
+    results["kernel_matches_chain"] = bool(ok)
+    save()
+    print("\n=== summary")
+    for sec, res in results["sections"].items():
+        print(sec, {k: v for k, v in res.items() if k in ("skipped", "error", "all_pass", "rc", "section_wall_s", "nvidia_smi")})
+    pi = results["sections"].get("pallas_ik", {}).get("rows", [])
+    for r in pi:
+        if "run_s" in r:
+            print(f"{r['variant']:7s} goals={r['goals']:5d} H={r['H']:8d} bl={r.get('block_lanes', '-')} nw={r.get('num_warps', '-')} "
+                  f"compile={r['compile_s']:.1f}s run={r['run_s'] * 1e3:.2f}ms {r['rollout_steps_per_s']:.3g} steps/s")
+        else:
+            print(r)
+    print("kernel matches chain:", ok)
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()
