@@ -40,9 +40,12 @@ from jaxhybrid.hybrid import (
 )
 from jaxhybrid.ik import IKParams, IKResult, damped_pinv, ik_increment, ik_pass, ik_pass_batch, make_ik_params, nullspace_projector
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.methods import AdaptResult, MethodContext, MethodSettings, get_method, register_method, registered_methods
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
+from jaxhybrid.policy import DataWarning, HybridPolicy, make_kinematics, make_nullspace
 from jaxhybrid.robot import Robot, load_robot, planar_arm
 from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
+from jaxhybrid.tracking import ReferenceTracking
 from jaxhybrid.sharding import batch_mesh, shard_batched
 from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
 from jaxhybrid.paper.teacher import Teacher, coman_teacher
@@ -50,6 +53,8 @@ from jaxhybrid.paper.teacher import Teacher, coman_teacher
 __version__ = "0.1.0"
 
 __all__ = [
+    "AdaptResult", "DataWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
+    "make_nullspace", "register_method", "registered_methods", "ReferenceTracking",
     "COMAN_GOALS", "COMAN_Q_START", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",
     "EMInfo", "GMM", "GMRResult", "HybridConfig", "HybridModel", "HybridParams", "HybridProblem", "IKParams",
     "IKResult", "InvalidInputError", "JaxHybridError", "ModelError", "PostureAttractor", "ProbDMP", "RBFVelocity",

@@ -68,7 +68,8 @@ def make_hybrid_params(gamma=(0.01, 0.1, 1.0), d_floor: float = 1e-2, **ik_kwarg
         raise InvalidInputError("gamma", f"must be 3 finite non-negative weights, got {gamma}")
     if not np.isfinite(d_floor) or d_floor <= 0:
         raise InvalidInputError("d_floor", f"must be positive, got {d_floor}")
-    return HybridParams(jnp.asarray(g, jnp.float32), jnp.asarray(d_floor, jnp.float32), make_ik_params(**ik_kwargs))
+    dtype = jnp.result_type(float)  # float64 when jax_enable_x64 is on
+    return HybridParams(jnp.asarray(g, dtype), jnp.asarray(d_floor, dtype), make_ik_params(**ik_kwargs))
 
 
 class HybridModel(NamedTuple):
@@ -79,17 +80,21 @@ class HybridModel(NamedTuple):
     cart_affine: AffineRollout  # Cartesian DMP positions, affine in (start, goal)
     joint_affine: AffineRollout  # joint DMP positions, affine in (start, goal)
     precisions: jax.Array  # (N, D, D) regularised inverse step covariances of the joint DMP
-    q_start: jax.Array  # (D,) start posture
+    q_start: jax.Array  # (D,) default start posture (a problem may carry another one)
     x_start: jax.Array  # (3,) start hand position fk(q_start)
     lower: jax.Array  # (D,) joint limits
     upper: jax.Array  # (D,)
+    q_final_mean: jax.Array  # (D,) mean demonstrated final posture
+    q_demo_mean: jax.Array  # (N, D) mean of the (time-normalised) joint demonstrations
+    x_demo_mean: jax.Array  # (N, 3) mean of the Cartesian demonstrations
 
 
 class HybridProblem(NamedTuple):
-    """One Cartesian goal's theta-independent arrays."""
+    """One Cartesian goal's theta-independent arrays (and the start posture it is reached from)."""
 
     goal: jax.Array  # (3,)
-    path: jax.Array  # (N, 3) adapted Cartesian DMP (xi)
+    path: jax.Array  # (N, 3) adapted Cartesian DMP (xi); path[0] = fk(q_start)
+    q_start: jax.Array  # (D,) start posture of the IK pass and of the joint DMP
 
 
 class RolloutResult(NamedTuple):
@@ -103,11 +108,76 @@ class RolloutResult(NamedTuple):
     ik_goal_error: jax.Array  # () |fk(g_q*) - goal| in m (the IK pass's own final error)
     cartesian_rms: jax.Array  # () RMS distance between the hand path and xi, in m
     min_sigma: jax.Array  # () smallest singular value met (IK pass and cost increments)
+    limit_violation: jax.Array  # () largest distance of the executed trajectory beyond a joint limit (rad)
+    num_beyond_limits: jax.Array  # () samples of the executed trajectory with some joint beyond its limits
+    ik_q: jax.Array | None = None  # (N, D) the IK pass at theta (only with ``store_ik=True``)
+
+
+def _default_dtype():
+    return jnp.result_type(float)  # float32, or float64 when jax_enable_x64 is on
+
+
+def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upper, d_floor, *,
+                     num_components: int = 4, em_config: EMConfig = EMConfig()) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+    """Pure core of :func:`fit_model` (jit with ``num_components``/``em_config`` static; vmappable).
+
+    Args:
+        p_cart, p_joint: :class:`~jaxhybrid.dmp.DMPParams` of the Cartesian (3) and joint (D) DMPs.
+        cart: (M, N, 3) Cartesian demonstrations; joints: (M, N, D) joint demonstrations.
+        q_start: (D,) default start posture; x_start: (3,) its hand position.
+        lower, upper: (D,) joint limits; d_floor: () relative floor of the step covariances.
+
+    Folds of a leave-one-out evaluation stack as a leading axis of every array argument
+    (``jax.vmap(fit_model_arrays, in_axes=(None, None, 0, 0, ...))``): all folds fit in one call.
+    """
+    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart, num_components=num_components, em_config=em_config)
+    joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config)
+    model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor)
+    return model, (cart_info, joint_info)
+
+
+def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor) -> HybridModel:
+    """The goal-independent precomputation on top of the two fitted probabilistic DMPs."""
+    p_joint = joint_dmp.params
+    precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, d_floor)
+    return HybridModel(
+        cart=cart_dmp,
+        joint=joint_dmp,
+        cart_affine=affine_rollout(cart_dmp.params, cart_dmp.forcing_mean),
+        joint_affine=affine_rollout(p_joint, joint_dmp.forcing_mean),
+        precisions=precisions,
+        q_start=q_start,
+        x_start=x_start,
+        lower=lower,
+        upper=upper,
+        q_final_mean=jnp.mean(joints[:, -1], axis=0),
+        q_demo_mean=jnp.mean(joints, axis=0),
+        x_demo_mean=jnp.mean(cart, axis=0),
+    )
+
+
+def check_demo_arrays(demos, robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eager shape checks of a demonstration set against the robot; returns (time, cart, joints)."""
+    cart = np.asarray(demos.cartesian, dtype=float)
+    joints = np.asarray(demos.joints, dtype=float)
+    if cart.ndim != 3 or cart.shape[-1] != 3:
+        raise InvalidInputError("demos.cartesian", f"expected (M, N, 3), got {cart.shape}")
+    if joints.ndim != 3 or joints.shape[:2] != cart.shape[:2]:
+        raise InvalidInputError("demos.joints", f"expected (M, N, D) with the same M and N as demos.cartesian {cart.shape[:2]}, got {joints.shape}")
+    if joints.shape[-1] != robot.num_dofs:
+        raise InvalidInputError("demos.joints", f"has {joints.shape[-1]} joints, the robot {robot.num_dofs} ({', '.join(robot.joint_names)})")
+    time = np.asarray(demos.time, dtype=float)
+    if time.shape != cart.shape[:2]:
+        raise InvalidInputError("demos.time", f"expected {cart.shape[:2]}, got {time.shape}")
+    return time, cart, joints
 
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
               params: HybridParams | None = None, dmp_kwargs=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Fit both probabilistic DMPs and precompute what no rollout changes (eager, validated).
+
+    Arrays keep the default float dtype (float64 when ``jax_enable_x64`` is on). Most users want
+    :meth:`jaxhybrid.policy.HybridPolicy.fit`, which also takes tau and q_start from the data.
 
     Args:
         demos: :class:`jaxhybrid.demos.Demonstrations` with ``cartesian`` (M, N, 3) and ``joints``
@@ -123,46 +193,43 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
         The model and the EM diagnostics of the Cartesian and the joint GMM.
     """
     params = params or make_hybrid_params()
-    cart = np.asarray(demos.cartesian, dtype=float)
-    joints = np.asarray(demos.joints, dtype=float)
-    if cart.ndim != 3 or cart.shape[-1] != 3:
-        raise InvalidInputError("demos.cartesian", f"expected (M, N, 3), got {cart.shape}")
-    if joints.ndim != 3 or joints.shape[:2] != cart.shape[:2]:
-        raise InvalidInputError("demos.joints", f"expected (M, N, D) with the same M and N as demos.cartesian {cart.shape[:2]}, got {joints.shape}")
-    if joints.shape[-1] != robot.num_dofs:
-        raise InvalidInputError("demos.joints", f"has {joints.shape[-1]} joints, the robot {robot.num_dofs}")
-    time = np.asarray(demos.time, dtype=float)
-    num_steps = cart.shape[1]
+    time, cart, joints = check_demo_arrays(demos, robot)
     dt = float(np.median(np.diff(time, axis=-1)))
     if not np.isfinite(tau) or tau <= 0:
         raise InvalidInputError("tau", f"must be positive, got {tau}")
+    if isinstance(config.num_components, bool) or not isinstance(config.num_components, (int, np.integer)) \
+            or config.num_components < 1:
+        raise InvalidInputError("num_components", f"must be a positive integer, got {config.num_components!r}")
     q0 = np.asarray(robot.q_start if q_start is None else q_start, dtype=float)
     if q0.shape != (robot.num_dofs,) or not np.all(np.isfinite(q0)):
         raise InvalidInputError("q_start", f"expected {robot.num_dofs} finite values, got {q0.shape}")
     dmp_kwargs = dict(dmp_kwargs or {})
     p_cart = make_dmp_params(3, tau=tau, dt=dt, **dmp_kwargs)
     p_joint = make_dmp_params(robot.num_dofs, tau=tau, dt=dt, **dmp_kwargs)
-
-    fit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
-    cart_dmp, cart_info = fit(p_cart, jnp.asarray(cart, jnp.float32), num_components=config.num_components, em_config=config.em)
-    joint_dmp, joint_info = fit(p_joint, jnp.asarray(joints, jnp.float32), num_components=config.num_components, em_config=config.em)
-    for name, info in (("cartesian", cart_info), ("joint", joint_info)):
+    dtype = _default_dtype()
+    q0 = jnp.asarray(q0, dtype)
+    # each probabilistic DMP is fitted by one jitted call (compiled once per shapes); the rest is eager
+    fit = _jitted_fit()
+    cart_j, joints_j = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
+    cart_dmp, cart_info = fit(p_cart, cart_j, num_components=int(config.num_components), em_config=config.em)
+    joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em)
+    infos = (cart_info, joint_info)
+    model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, kin.fk(q0), jnp.asarray(robot.lower, dtype),
+                      jnp.asarray(robot.upper, dtype), params.d_floor)
+    for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
-    precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, params.d_floor)
-    q0 = jnp.asarray(q0, jnp.float32)
-    model = HybridModel(
-        cart=cart_dmp,
-        joint=joint_dmp,
-        cart_affine=affine_rollout(p_cart, cart_dmp.forcing_mean),
-        joint_affine=affine_rollout(p_joint, joint_dmp.forcing_mean),
-        precisions=precisions,
-        q_start=q0,
-        x_start=kin.fk(q0),
-        lower=jnp.asarray(robot.lower, jnp.float32),
-        upper=jnp.asarray(robot.upper, jnp.float32),
-    )
-    return model, (cart_info, joint_info)
+    return model, infos
+
+
+_FIT_CACHE = {}
+
+
+def _jitted_fit():
+    """One jitted :func:`fit_prob_dmp` shared by every caller (compiled once per shapes and settings)."""
+    if "fit" not in _FIT_CACHE:
+        _FIT_CACHE["fit"] = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
+    return _FIT_CACHE["fit"]
 
 
 def check_goals(goals, field_name: str = "goals") -> np.ndarray:
@@ -180,40 +247,73 @@ def _towards(aff: AffineRollout, start, goal, exact_endpoint: bool):
     return apply_affine(aff, start, attractor)
 
 
-def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = HybridConfig()) -> HybridProblem:
-    """The adapted Cartesian DMP towards ``goal`` (3,) from the start hand position (pure)."""
-    path = _towards(model.cart_affine, model.x_start, goal, config.exact_endpoint)
-    return HybridProblem(goal=goal, path=path)
+def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = HybridConfig(), *,
+                 q_start: jax.Array | None = None, kin=None) -> HybridProblem:
+    """The adapted Cartesian DMP towards ``goal`` (3,) from the start hand position (pure).
+
+    ``q_start`` (D,) replaces the model's start posture (no refit needed); then ``kin`` gives its
+    hand position. Goals are checked eagerly when concrete (shape always, finiteness when not traced).
+    """
+    goal = jnp.asarray(goal)
+    if goal.shape != (3,):
+        raise InvalidInputError("goal", f"expected shape (3,), got {goal.shape}")
+    if not isinstance(goal, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(goal))):
+        raise InvalidInputError("goal", f"contains NaN/inf: {np.asarray(goal).tolist()}")
+    if q_start is None:
+        q0, x0 = model.q_start, model.x_start
+    else:
+        if kin is None:
+            raise InvalidInputError("kin", "a kinematics backend is needed with q_start (for its hand position)")
+        q0 = jnp.asarray(q_start, model.q_start.dtype)
+        if q0.shape != model.q_start.shape:
+            raise InvalidInputError("q_start", f"expected shape {model.q_start.shape}, got {q0.shape}")
+        x0 = kin.fk(q0)
+    goal = goal.astype(x0.dtype)
+    path = _towards(model.cart_affine, x0, goal, config.exact_endpoint)
+    return HybridProblem(goal=goal, path=path, q_start=q0)
 
 
-def _ik_pass_args(model: HybridModel):
-    return model.joint.phase, model.joint.params.dt
+def nullspace_inputs(model: HybridModel, nullspace) -> jax.Array:
+    """(N,) what the null-space velocity receives per step: the phase, or the step index for
+    parameterisations that follow a time-indexed reference (``nullspace.indexed``)."""
+    if getattr(nullspace, "indexed", False):
+        return jnp.arange(model.joint.phase.shape[0], dtype=model.joint.phase.dtype)
+    return model.joint.phase
+
+
+def _limit_scores(q, lower, upper):
+    beyond = jnp.maximum(jnp.maximum(lower[None] - q, q - upper[None]), 0.0)  # (N, D)
+    return jnp.max(beyond), jnp.sum(jnp.any(beyond > 0, axis=-1))
 
 
 def evaluate_rollout(kin, model: HybridModel, problem: HybridProblem, theta: jax.Array, nullspace,
-                     params: HybridParams, config: HybridConfig = HybridConfig()) -> RolloutResult:
-    """Algorithm 1, lines 7-24, for one theta (P,): IK pass, joint DMP, per-step mismatch, cost."""
-    phase, dt = _ik_pass_args(model)
-    ik = ik_pass(kin, model.q_start, problem.path, theta, nullspace, phase, dt, params.ik,
-                 feedback=config.ik_feedback, store_trajectory=False)
-    return _rollout_from_joint_goal(kin, model, problem, theta, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config)
+                     params: HybridParams, config: HybridConfig = HybridConfig(), *, store_ik: bool = False) -> RolloutResult:
+    """Algorithm 1, lines 7-24, for one theta (P,): IK pass, joint DMP, per-step mismatch, cost.
+
+    ``store_ik`` keeps the IK pass's joint trajectory in ``ik_q``.
+    """
+    ik = ik_pass(kin, problem.q_start, problem.path, theta, nullspace, nullspace_inputs(model, nullspace),
+                 model.joint.params.dt, params.ik, feedback=config.ik_feedback, store_trajectory=store_ik)
+    res = _rollout_from_joint_goal(kin, model, problem, theta, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config)
+    return res._replace(ik_q=ik.q) if store_ik else res
 
 
 def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, ik_sigma, nullspace, params, config):
-    phase, dt = _ik_pass_args(model)
-    q = _towards(model.joint_affine, model.q_start, joint_goal, config.exact_endpoint)  # (N, D) joint DMP towards g_q*
+    inputs, dt = nullspace_inputs(model, nullspace), model.joint.params.dt
+    q = _towards(model.joint_affine, problem.q_start, joint_goal, config.exact_endpoint)  # (N, D) joint DMP towards g_q*
     q_prev = q[:-1]
     if config.cost_feedback:
         dxi = problem.path[1:] - jax.vmap(kin.fk)(q_prev)
     else:
         dxi = problem.path[1:] - problem.path[:-1]
-    null_vel = jax.vmap(nullspace.velocity, in_axes=(None, 0, 0))(theta, phase[1:], q_prev)
+    null_vel = jax.vmap(nullspace.velocity, in_axes=(None, 0, 0))(theta, inputs[1:], q_prev)
     dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt, params.ik)
     mismatch = _costs.mismatch_cost(q[1:] - q_prev, dq_ik, model.precisions[1:])
     parts = _costs.hybrid_cost(
         params.gamma, mismatch, _costs.joint_limit_cost(q, model.lower, model.upper), _costs.smoothness_cost(q)
     )
     ee = jax.vmap(kin.fk)(q)
+    viol, num_beyond = _limit_scores(q, model.lower, model.upper)
     return RolloutResult(
         cost=parts,
         q=q,
@@ -223,6 +323,8 @@ def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, i
         ik_goal_error=ik_error,
         cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
         min_sigma=jnp.minimum(ik_sigma, jnp.min(sigma)),
+        limit_violation=viol,
+        num_beyond_limits=num_beyond,
     )
 
 
@@ -232,8 +334,8 @@ def batch_cost(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Arra
 
     Non-finite costs (never expected; a guard) become ``+inf`` so the search gives them no weight.
     """
-    phase, dt = _ik_pass_args(model)
-    ik = ik_pass_batch(kin, model.q_start, problem.path, thetas, nullspace, phase, dt, params.ik, feedback=config.ik_feedback)
+    ik = ik_pass_batch(kin, problem.q_start, problem.path, thetas, nullspace, nullspace_inputs(model, nullspace),
+                       model.joint.params.dt, params.ik, feedback=config.ik_feedback)
     res = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
         kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config
     )
@@ -250,19 +352,25 @@ class BaselineResult(NamedTuple):
     cartesian_rms: jax.Array  # ()
     min_sigma: jax.Array  # ()
     cost: _costs.CostParts  # the hybrid cost of theta = 0, for reference
+    limit_violation: jax.Array  # () rad
+    num_beyond_limits: jax.Array  # ()
 
 
 def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params: HybridParams,
-             config: HybridConfig = HybridConfig()) -> BaselineResult:
-    """Cartesian-only imitation: the same IK along the same adapted Cartesian DMP, with theta = 0."""
-    phase, dt = _ik_pass_args(model)
-    theta0 = jnp.zeros((nullspace.num_params,), model.q_start.dtype)
-    ik = ik_pass(kin, model.q_start, problem.path, theta0, nullspace, phase, dt, params.ik,
-                 feedback=config.ik_feedback, store_trajectory=True)
+             config: HybridConfig = HybridConfig(), theta: jax.Array | None = None) -> BaselineResult:
+    """Cartesian-only imitation: the same IK along the same adapted Cartesian DMP, with theta = 0.
+
+    With ``theta`` (and e.g. a reference-tracking ``nullspace``) the executed trajectory is the
+    IK pass at that theta instead: the ``joint_prior`` comparator is this function.
+    """
+    theta0 = jnp.zeros((nullspace.num_params,), model.q_start.dtype) if theta is None else theta
+    ik = ik_pass(kin, problem.q_start, problem.path, theta0, nullspace, nullspace_inputs(model, nullspace),
+                 model.joint.params.dt, params.ik, feedback=config.ik_feedback, store_trajectory=True)
     ee = jax.vmap(kin.fk)(ik.q)
     # the hybrid cost of theta = 0, from the same IK pass (its last state is g_q*(0))
     hybrid_at_zero = _rollout_from_joint_goal(kin, model, problem, theta0, ik.q_final, ik.final_error, ik.min_sigma,
                                               nullspace, params, config)
+    viol, num_beyond = _limit_scores(ik.q, model.lower, model.upper)
     return BaselineResult(
         q=ik.q,
         ee=ee,
@@ -270,4 +378,6 @@ def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params:
         cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
         min_sigma=ik.min_sigma,
         cost=hybrid_at_zero.cost,
+        limit_violation=viol,
+        num_beyond_limits=num_beyond,
     )

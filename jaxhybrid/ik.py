@@ -173,18 +173,43 @@ def _sym3_adjugate(m00, m01, m02, m11, m12, m22):
     return (c00, c01, c02, c11, c12, c22), jnp.maximum(det, _TINY)
 
 
+def _entries(x) -> list:
+    """A (D, ...) array or a list of D entries, as a list of D entries."""
+    return list(x) if isinstance(x, (list, tuple)) else [x[i] for i in range(x.shape[0])]
+
+
 def _dls_step(j0, j1, j2, r, v, dt, params: IKParams):
-    """dq = v dt + J^+ (r - J v dt) and sigma_min; rows j* and v are (D, ...), r 3 entries (...)."""
-    vdt = v * dt
-    w = [r[0] - _sum0(j0 * vdt), r[1] - _sum0(j1 * vdt), r[2] - _sum0(j2 * vdt)]
-    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(_gram(j0, j1, j2), params)
+    """dq = v dt + J^+ (r - J v dt), sigma_min and the damping lambda^2 used.
+
+    Rows ``j*`` and ``v`` are (D, ...) arrays or lists of D entries of a common batch shape; ``r``
+    has 3 entries. Returns ``dq`` in the same form (array or list). Everything is written per
+    joint entry: stacking the FK/Jacobian entries into (D, H) blocks inside the IK loop made
+    XLA:CPU recompute them per use (measured on the 7-DoF Sawyer: 140-170 us per rollout-step
+    against ~1 us this way).
+    """
+    as_list = isinstance(j0, (list, tuple))
+    rows = [_entries(j0), _entries(j1), _entries(j2)]
+    vdt = [x * dt for x in _entries(v)]
+    dot = lambda a, b: _lsum([x * y for x, y in zip(a, b)])  # noqa: E731
+    w = [r[k] - dot(rows[k], vdt) for k in range(3)]
+    gram = (dot(rows[0], rows[0]), dot(rows[0], rows[1]), dot(rows[0], rows[2]),
+            dot(rows[1], rows[1]), dot(rows[1], rows[2]), dot(rows[2], rows[2]))
+    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(gram, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
     y0 = (c00 * w[0] + c01 * w[1] + c02 * w[2]) * inv_det
     y1 = (c01 * w[0] + c11 * w[1] + c12 * w[2]) * inv_det
     y2 = (c02 * w[0] + c12 * w[1] + c22 * w[2]) * inv_det
-    return vdt + j0 * y0[None] + j1 * y1[None] + j2 * y2[None], sigma, lam2
+    dq = [vdt[i] + rows[0][i] * y0 + rows[1][i] * y1 + rows[2][i] * y2 for i in range(len(vdt))]
+    return (dq if as_list else jnp.stack(dq)), sigma, lam2
+
+
+def _lsum(terms):
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
 
 
 # ---------------------------------------------------------------- public single-example maths
@@ -354,30 +379,47 @@ def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams,
     path_t = (jnp.transpose(path, (1, 2, 0)) if path.ndim == 3 else path).astype(dtype)  # (N,3,H) or (N,3)
     theta_t = thetas.T.astype(dtype)  # (P, H)
     velocity = jax.vmap(nullspace.velocity, in_axes=(1, None, 1), out_axes=1)
+    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
 
+    def violation(qs):  # max over joints of the distance beyond the limits, per rollout
+        return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
+
+    def fk_jac(qs):
+        pos, jac = fk_jacobian_lists(kin, qs)
+        full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
+        return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
+
+    # the joints travel as a list of D (H,) entries: no (D, H) stacking inside the loop (see _dls_step)
     def step(carry, xs):
-        q, min_sigma, max_err2, max_viol, max_lam2 = carry
+        qs, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
-        pos, (j0, j1, j2) = _chain_fk_jac_batch(kin, q)
+        pos, jac = fk_jac(qs)
         err2 = sum((pos[k] - prev_target[k]) ** 2 for k in range(3))
         r = [target[k] - pos[k] for k in range(3)] if feedback else [target[k] - prev_target[k] for k in range(3)]
-        v = velocity(theta_t, s, q).astype(dtype)
-        dq, sigma, lam2 = _dls_step(j0, j1, j2, r, v, dt, params)
-        q_new = q + dq
+        v = velocity(theta_t, s, jnp.stack(qs)).astype(dtype)
+        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, _entries(v), dt, params)
+        q_new = [a + b for a, b in zip(qs, dq)]
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                 jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))
+                 jnp.maximum(max_viol, violation(q_new)), jnp.maximum(max_lam2, lam2))
         return carry, None
 
-    init = (q, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), _violation(q, kin.lower, kin.upper),
-            jnp.zeros((num,), dtype))
-    (q, min_sigma, max_err2, max_viol, max_lam2), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
-    pos, _ = _chain_fk_jac_batch(kin, q)
+    qs0 = [q[i] for i in range(q.shape[0])]
+    init = (qs0, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), violation(qs0), jnp.zeros((num,), dtype))
+    (qs, min_sigma, max_err2, max_viol, max_lam2), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
+    pos, _ = fk_jac(qs)
     ee = jnp.stack(pos, axis=-1)  # (H, 3)
     goal = path[:, -1] if path.ndim == 3 else path[-1][None, :]
     final_err2 = jnp.sum((ee - goal) ** 2, axis=-1)
-    return IKResult(q_final=q.T, q=None, ee_final=ee, final_error=jnp.sqrt(final_err2),
+    return IKResult(q_final=jnp.stack(qs, axis=-1), q=None, ee_final=ee, final_error=jnp.sqrt(final_err2),
                     max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
                     max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
+
+
+def _lsum_max(terms):
+    out = terms[0]
+    for t in terms[1:]:
+        out = jnp.maximum(out, t)
+    return out
 
 
 # ---------------------------------------------------------------- eager validation

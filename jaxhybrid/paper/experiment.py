@@ -24,6 +24,7 @@ import optax
 
 from jaxhybrid import hybrid, nullspace as ns
 from jaxhybrid.paper import plots
+from jaxhybrid.config import defaults
 from jaxhybrid.demos import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig
@@ -32,21 +33,8 @@ from jaxhybrid.paper.coman import coman
 from jaxhybrid.search import SearchConfig, make_search_params, run_search
 from jaxhybrid.paper.teacher import coman_teacher
 
-DEFAULTS = {
-    "robot": {"name": "coman"},
-    "task": {"name": "handshake", "demo_goal": [0.25, -0.20, 0.15], "spread": 0.04, "num_demos": 4,
-             "demo_seed": 0, "goals": [[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]], "tau": 7.0, "num_steps": 700},
-    "optimizer": {"num_runs": 5, "num_updates": 250, "num_rollouts": 32, "c": 3.0, "sigma_eps": 1e-4,
-                  "weighting": "paper", "chunk": 50},
-    "gradient": {"enabled": True, "learning_rate": 0.01, "num_steps": 250},
-    "cmaes": {"enabled": True, "sigma0": 0.01, "population": 32},
-    "nullspace": {"kind": "constant", "num_basis": 5, "gain": 1.0},
-    "cost": {"gamma": [0.01, 0.1, 1.0], "d_floor": 1e-2, "num_components": 4, "cost_feedback": False,
-             "exact_endpoint": True},
-    "ik": {"feedback": True},
-    "seed": 0,
-    "figures": True,
-}
+#: The schema's defaults (:class:`jaxhybrid.config.RunConfig`): the paper's hand-shake on COMAN.
+DEFAULTS = defaults()
 
 
 def merge(base: dict, override: dict | None, _path: str = "config") -> dict:

@@ -1,2 +1,0 @@
-# IIT's COMAN, waist (3) + right arm (7) = 10 DoF, goals in the Waist frame (jaxhybrid.robot.coman)
-name: coman

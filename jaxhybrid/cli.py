@@ -1,0 +1,269 @@
+"""The ``jaxhybrid`` command (installed by pip): hydra apps over the configs shipped in the package.
+
+    jaxhybrid run [overrides]          the paper's experiment (default: hand-shake on COMAN), or any
+                                       robot + demo set adapted to task.goals with every method in ``methods``
+    jaxhybrid evaluate [overrides]     leave-one-demo-out (default: the 15 Sawyer pouring demos)
+    jaxhybrid random-goals [overrides] the paper's task on random reachable goals
+
+Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
+:mod:`jaxhybrid.config`. This is the only module that reads configs; it builds objects and hands
+them to the library.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from jaxhybrid.errors import InvalidInputError, JaxHybridError
+
+log = logging.getLogger("jaxhybrid")
+COMMANDS = ("run", "evaluate", "random-goals")
+
+
+def _resolve(path: str, root: str | None) -> str:
+    p = Path(os.path.expanduser(path))
+    if p.is_absolute() or not root:
+        return str(p)
+    return str(Path(os.path.expanduser(root)) / p)
+
+
+# ------------------------------------------------------------------ building objects from configs
+
+
+def make_robot(cfg: dict):
+    """The robot of ``cfg["robot"]``: a preset name, or a model file (``path``) with ``ee``."""
+    from jaxhybrid.robot import load_robot
+
+    rc = cfg["robot"]
+    name, path = rc.get("name"), rc.get("path")
+    if path in (None, "", "???"):
+        if name == "coman":
+            from jaxhybrid.paper.coman import coman
+
+            return coman()
+        if name == "sawyer":
+            from jaxhybrid.datasets import sawyer_robot
+
+            return sawyer_robot()
+        if name == "planar":
+            from jaxhybrid.robot import planar_arm
+
+            return planar_arm(3)
+        raise InvalidInputError("robot.path", f"robot {name!r} is not built in (built in: coman, sawyer, planar); "
+                                              "give robot.path=<MJCF or URDF file> and robot.ee=<site or body>")
+    if rc.get("ee") in (None, "", "???"):
+        raise InvalidInputError("robot.ee", f"name the end-effector site or body of {path}")
+    full = _resolve(path, rc.get("data_root"))
+    if not Path(full).is_file():
+        hint = f" (robot.data_root={rc.get('data_root')!r})" if rc.get("data_root") else ""
+        raise InvalidInputError("robot.path", f"model file {full} does not exist{hint}")
+    joints = rc.get("joints")
+    return load_robot(full, ee=rc["ee"], joints=list(joints) if joints else None, name=name)
+
+
+def make_demos(cfg: dict, robot):
+    """The demonstrations of ``cfg["demos"]``: the task's teacher, or files through a DemoSource."""
+    dc = cfg["demos"]
+    if dc["kind"] == "teacher":
+        from jaxhybrid.demos import make_demonstrations
+        from jaxhybrid.paper.teacher import coman_teacher
+
+        if robot.name != "coman_right_arm":
+            raise InvalidInputError("demos.kind", "the scripted teacher demonstrates on COMAN only; "
+                                                  "give demos=files (or another demo preset) for this robot")
+        task = cfg["task"]
+        teacher = coman_teacher(robot, task["name"], duration=float(task["tau"] or 7.0), num_steps=int(task["num_steps"]))
+        t, x, q, _ = teacher.demonstrations(task["demo_goal"], int(task["num_demos"]), spread=float(task["spread"]),
+                                            seed=int(task["demo_seed"]))
+        demos = make_demonstrations(list(t), list(x), list(q))
+        return demos._replace(names=tuple(f"teacher{k}" for k in range(len(t))))
+    if dc["kind"] != "files":
+        raise InvalidInputError("demos.kind", f"must be 'teacher' or 'files', got {dc['kind']!r}")
+    from jaxhybrid.demos import DemoSource, load_demos
+
+    path = dc.get("path")
+    if path in (None, "", "???"):
+        raise InvalidInputError("demos.path", "give the demonstration file, folder or glob (demos.path=...)")
+    source = DemoSource(
+        path=path, format=dc["format"], group=dc["group"], include=tuple(dc["include"] or ()), keys=dict(dc["keys"] or {}),
+        joint_columns=dict(dc["joint_columns"] or {}), cartesian=dc["cartesian"], dt=dc["dt"],
+        num_steps=dc["num_steps"], time_normalisation=_tn(dc["time_normalisation"]), duration=dc["common_duration"],
+        data_root=dc.get("data_root") or "")
+    return load_demos(source, robot)
+
+
+def _tn(value):
+    if isinstance(value, bool):
+        return value
+    return {"true": True, "false": False, "on": True, "off": False}.get(str(value).lower(), value)
+
+
+def make_policy(cfg: dict, robot, demos):
+    """Fit the :class:`~jaxhybrid.policy.HybridPolicy` with the configured settings."""
+    from jaxhybrid import hybrid
+    from jaxhybrid.gmm import EMConfig
+    from jaxhybrid.methods import MethodSettings
+    from jaxhybrid.policy import HybridPolicy
+
+    c, opt = cfg["cost"], cfg["optimizer"]
+    params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
+    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(),
+                                  ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
+                                  exact_endpoint=bool(c["exact_endpoint"]))
+    settings = MethodSettings(num_updates=int(opt["num_updates"]), num_rollouts=int(opt["num_rollouts"]),
+                              c=float(opt["c"]), sigma_eps=float(opt["sigma_eps"]), weighting=str(opt["weighting"]),
+                              prior=cfg["prior"]["kind"], prior_gain=float(cfg["prior"]["gain"]),
+                              learning_rate=float(cfg["gradient"]["learning_rate"]),
+                              cmaes_sigma0=float(cfg["cmaes"]["sigma0"]))
+    start = cfg["robot"].get("start")
+    if isinstance(start, (list, tuple)):
+        start = np.asarray(start, float)
+    ns = cfg["nullspace"]
+    return HybridPolicy.fit(demos, robot, tau=cfg["task"]["tau"], q_start=start, nullspace=ns["kind"],
+                            num_basis=int(ns["num_basis"]), attractor_gain=float(ns["gain"]),
+                            kinematics=cfg["kinematics"], params=params, config=hconfig, settings=settings)
+
+
+# ------------------------------------------------------------------ the commands (hydra-free cores)
+
+
+def run_command(cfg: dict, out_dir, progress=print) -> dict:
+    """``jaxhybrid run``: the paper's experiment for COMAN + teacher, else adapt a fitted policy to every goal."""
+    from jaxhybrid.paper import experiment
+
+    if cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher":
+        paper_keys = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures")
+        return experiment.run_experiment({k: cfg[k] for k in paper_keys}, out_dir, progress=progress)
+    return adapt_goals(cfg, out_dir, progress)
+
+
+def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
+    """Fit on the configured demos, then run every method of ``cfg["methods"]`` towards ``task.goals``."""
+    import time
+
+    import jax
+
+    from jaxhybrid.evaluate import _atomic_text
+    from jaxhybrid.methods import get_method
+    from jaxhybrid.paper.experiment import versions
+
+    for m in cfg["methods"]:
+        get_method(m)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = make_robot(cfg)
+    demos = make_demos(cfg, robot)
+    goals = np.asarray(cfg["task"]["goals"], float).reshape(-1, 3)
+    policy = make_policy(cfg, robot, demos)
+    progress(f"[fit] {robot.name}: {demos.joints.shape[0]} demos x {demos.joints.shape[1]} samples, "
+             f"tau {policy.info['tau']:.2f} s, start from {policy.info['q_start_source']}")
+    metrics = {"settings": cfg, "versions": versions(), "policy": policy.info, "goals": goals.tolist(), "methods": {}}
+    for name in cfg["methods"]:
+        t0 = time.perf_counter()
+        res = policy.adapt(goals, jax.random.key(int(cfg["seed"])), method=name)
+        wall = time.perf_counter() - t0
+        metrics["methods"][name] = {
+            "goal_error_mm": (res.goal_error * 1e3).tolist(), "path_rms_mm": (res.path_rms * 1e3).tolist(),
+            "samples_beyond_limits": res.num_beyond_limits.tolist(), "limit_violation_rad": res.limit_violation.tolist(),
+            "cost": res.cost.total.tolist(), "initial_cost": res.initial_cost.tolist(),
+            "joint_rms_to_demo_mean_deg": np.degrees(np.sqrt(np.mean((res.q - np.asarray(policy.model.q_demo_mean)) ** 2,
+                                                                      axis=(-2, -1)))).tolist(),
+            "wall_s_with_compile": wall}
+        progress(f"[{name}] goal error {np.round(res.goal_error * 1e3, 3).tolist()} mm  ({wall:.1f} s)")
+    policy.save(out / "policy.npz")
+    import json
+
+    _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float))
+    progress(f"[metrics] written {out / 'metrics.json'}")
+    return metrics
+
+
+def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
+    """``jaxhybrid evaluate``: leave-one-demo-out of ``evaluate.methods`` with ``evaluate.num_seeds`` seeds."""
+    import time
+
+    from jaxhybrid import evaluate
+    from jaxhybrid.methods import get_method
+
+    for m in cfg["evaluate"]["methods"]:
+        get_method(m)
+    t0 = time.perf_counter()
+    robot = make_robot(cfg)
+    demos = make_demos(cfg, robot)
+    if demos.joints.shape[0] < 2:
+        raise InvalidInputError("demos", f"leave-one-out needs at least 2 demonstrations, got {demos.joints.shape[0]}")
+    policy = make_policy(cfg, robot, demos)
+    progress(f"[fit] {robot.name}: {demos.joints.shape[0]} demos x {demos.joints.shape[1]} samples, "
+             f"tau {policy.info['tau']:.2f} s")
+    res = evaluate.leave_one_out(policy, demos, methods=tuple(cfg["evaluate"]["methods"]),
+                                 num_seeds=int(cfg["evaluate"]["num_seeds"]), seed=int(cfg["seed"]), progress=progress)
+    res["total_wall_s"] = time.perf_counter() - t0
+    res["config"] = cfg
+    evaluate.write_results(res, out_dir, figure=bool(cfg["figures"]),
+                           title=f"{cfg['demos']['name']} on {robot.name}: leave-one-demo-out")
+    progress(evaluate.format_table(res))
+    progress(f"[evaluate] written {out_dir} ({res['total_wall_s']:.1f} s)")
+    return res
+
+
+# ------------------------------------------------------------------ hydra front end
+
+
+def _register():
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import config
+
+    if not OmegaConf.has_resolver("uid"):
+        OmegaConf.register_new_resolver("uid", lambda: uuid.uuid4().hex[:8])  # unique run folders
+    config.register()
+
+
+def _app(config_name: str, body):
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    @hydra.main(config_path="configs", config_name=config_name, version_base="1.3")
+    def main(cfg):
+        logging.getLogger("jax").setLevel(logging.WARNING)
+        out_dir = HydraConfig.get().runtime.output_dir
+        try:
+            body(OmegaConf.to_container(cfg, resolve=True), out_dir, progress=log.info)
+        except JaxHybridError as exc:
+            Path(out_dir, "error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    return main
+
+
+def main(argv=None) -> None:
+    """Entry point of the ``jaxhybrid`` console script."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        print(__doc__.strip())
+        raise SystemExit(0 if not argv or argv[0] in ("-h", "--help") else 2)
+    command, rest = argv[0], argv[1:]
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    _register()
+    from jaxhybrid.paper import experiment
+
+    bodies = {"run": ("run", run_command), "evaluate": ("evaluate", evaluate_command),
+              "random-goals": ("random_goals", lambda cfg, out, progress: experiment.run_random_goals(
+                  {k: cfg[k] for k in ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik",
+                                       "seed", "figures")}, out, num_goals=int(cfg["num_goals"]),
+                  seed=int(cfg["goal_seed"]), progress=progress))}
+    config_name, body = bodies[command]
+    sys.argv = [f"jaxhybrid {command}"] + rest
+    _app(config_name, body)()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,152 @@
+"""The one configuration schema of the command line (typed dataclasses; hydra structured configs).
+
+The YAML files in ``jaxhybrid/configs/`` fill these in; hydra checks every override against them,
+so ``optimizer.num_rollouts=abc`` or a misspelt key is refused with the setting's dotted name.
+The core library never reads configs: :mod:`jaxhybrid.cli` turns them into objects.
+
+Groups: ``robot`` (a model file, MJCF or URDF, or a built-in name; end-effector site or body;
+joint subset; start posture from a keyframe name, values, ``demos`` or ``robot``), ``demos``
+(a teacher, a built-in data set or files through :class:`jaxhybrid.demos.DemoSource`), ``task``
+(goals, tau), ``optimizer`` (eq. 15), ``nullspace``, ``cost``, ``ik``, and the method settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
+
+ROBOT_PRESETS = ("coman", "sawyer", "panda", "iiwa14", "planar")
+
+
+@dataclass
+class RobotConfig:
+    name: str = "coman"  # a preset (coman, sawyer, panda, iiwa14, planar) or any name with ``path``
+    path: Optional[str] = None  # MJCF/URDF file; relative paths resolve against data_root
+    ee: Optional[str] = None  # end-effector site or body name
+    joints: Optional[List[str]] = None  # chain joint subset (default: all on the path to ee)
+    start: Any = None  # start posture: null/"demos" (the demos' mean first posture), "robot", a keyframe name, or values
+    data_root: Optional[str] = None  # folder of model files that are not shipped (e.g. ../shared/data)
+
+
+@dataclass
+class DemosConfig:
+    kind: str = "teacher"  # teacher (the task's scripted COMAN teacher) | files (a DemoSource)
+    name: str = "coman_teacher"
+    # files settings (jaxhybrid.demos.DemoSource)
+    path: str = ""
+    format: str = "auto"
+    group: str = ""
+    include: List[str] = field(default_factory=list)
+    keys: Dict[str, str] = field(default_factory=dict)
+    joint_columns: Dict[str, str] = field(default_factory=dict)
+    cartesian: str = "file"
+    dt: Optional[float] = None
+    num_steps: Optional[int] = 700
+    time_normalisation: str = "auto"
+    common_duration: Optional[float] = None
+    data_root: str = ""
+
+
+@dataclass
+class TaskConfig:
+    name: str = "handshake"
+    goals: List[List[float]] = field(default_factory=lambda: [[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]])
+    tau: Optional[float] = 7.0  # null: the mean demonstration duration
+    num_steps: int = 700
+    # the scripted teacher (demos.kind=teacher): its demos scatter around demo_goal
+    demo_goal: List[float] = field(default_factory=lambda: [0.25, -0.20, 0.15])
+    spread: float = 0.04
+    num_demos: int = 4
+    demo_seed: int = 0
+
+
+@dataclass
+class OptimizerConfig:
+    num_runs: int = 5
+    num_updates: int = 250
+    num_rollouts: int = 32
+    c: float = 3.0
+    sigma_eps: float = 1.0e-4
+    weighting: str = "paper"
+    chunk: int = 50
+
+
+@dataclass
+class NullspaceConfig:
+    kind: str = "constant"
+    num_basis: int = 5
+    gain: float = 1.0
+
+
+@dataclass
+class CostConfig:
+    gamma: List[float] = field(default_factory=lambda: [0.01, 0.1, 1.0])
+    d_floor: float = 0.01
+    num_components: int = 4
+    cost_feedback: bool = False
+    exact_endpoint: bool = True
+
+
+@dataclass
+class IKConfig:
+    feedback: bool = True
+
+
+@dataclass
+class GradientConfig:
+    enabled: bool = True
+    learning_rate: float = 0.01
+    num_steps: int = 250
+
+
+@dataclass
+class CmaesConfig:
+    enabled: bool = True
+    sigma0: float = 0.01
+    population: int = 32
+
+
+@dataclass
+class PriorConfig:
+    kind: str = "pdmp"  # joint_prior reference: pdmp | demos
+    gain: float = 1.0
+
+
+@dataclass
+class EvaluateConfig:
+    methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "joint_prior", "joint_dmp0"])
+    num_seeds: int = 5
+
+
+@dataclass
+class RunConfig:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    demos: DemosConfig = field(default_factory=DemosConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
+    nullspace: NullspaceConfig = field(default_factory=NullspaceConfig)
+    cost: CostConfig = field(default_factory=CostConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
+    gradient: GradientConfig = field(default_factory=GradientConfig)
+    cmaes: CmaesConfig = field(default_factory=CmaesConfig)
+    prior: PriorConfig = field(default_factory=PriorConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "joint_prior"])
+    kinematics: str = "chain"
+    seed: int = 0
+    figures: bool = True
+    num_goals: int = 100  # random-goals only
+    goal_seed: int = 0  # random-goals only
+
+
+def defaults() -> dict:
+    """The schema's defaults as a plain nested dict (the paper's hand-shake experiment)."""
+    return dataclasses.asdict(RunConfig())
+
+
+def register() -> None:
+    """Register the schema with hydra's ConfigStore (as ``run_schema``)."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="run_schema", node=RunConfig)

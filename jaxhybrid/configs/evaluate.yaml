@@ -1,0 +1,23 @@
+# `jaxhybrid evaluate`: leave-one-demo-out on a demonstration set, every method scored the same way.
+# Default: the 15 real Sawyer pouring demonstrations shipped with the package, paper settings
+# (250 updates, H = 32, 5 seeds per fold).
+# On the COMAN teacher: jaxhybrid evaluate robot=coman demos=coman_teacher task=handshake task.num_demos=8
+defaults:
+  - run_schema
+  - robot: sawyer
+  - demos: sawyer_pouring
+  - task: sawyer_pouring
+  - optimizer: paper
+  - nullspace: constant
+  - _self_
+
+figures: true
+
+hydra:
+  run:
+    dir: outputs/evaluate/${demos.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

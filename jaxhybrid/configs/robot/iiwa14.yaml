@@ -1,0 +1,6 @@
+# KUKA iiwa14 (MuJoCo Menagerie kinematic model; not shipped: set robot.data_root)
+name: iiwa14
+path: menagerie-iiwa14-kinematic/iiwa14_kinematic.xml
+ee: attachment_site
+start: demos
+data_root: ../shared/data

@@ -1,0 +1,400 @@
+"""One object a user holds: a fitted hybrid policy (a thin, eager shell over the functional core).
+
+:class:`HybridPolicy` bundles the robot and its kinematics backend, both probabilistic DMPs (the
+:class:`~jaxhybrid.hybrid.HybridModel`), the null-space parameterisation, the cost parameters and
+the settings. ``fit`` takes its defaults from the data (tau = the mean demonstration duration,
+the start posture = the demos' mean first posture) and warns where the data and the settings
+disagree; ``adapt`` runs any registered method (:mod:`jaxhybrid.methods`) towards a new goal, from
+any start posture, without refitting; ``save``/``load`` write ``.npz`` + JSON (no pickle).
+
+Examples:
+    >>> import jax, numpy as np, jaxhybrid as jh
+    >>> robot = jh.planar_arm(3)
+    >>> t = np.linspace(0.0, 2.0, 60)
+    >>> q = [robot.q_start + np.outer(np.sin(np.pi * t / 4), [0.3 + 0.02 * k, -0.2, 0.1]) for k in range(3)]
+    >>> x = [np.stack([robot.reference_fk_and_jacobian(qi)[0] for qi in qk]) for qk in q]
+    >>> demos = jh.make_demonstrations([t] * 3, x, q)
+    >>> policy = jh.HybridPolicy.fit(demos, robot, num_components=2)
+    >>> res = policy.adapt(x[0][-1] + [0.02, 0.0, 0.0], method="joint_prior")
+    >>> bool(res.goal_error < 1e-3), res.q.shape
+    (True, (60, 3))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhybrid import hybrid, methods as _methods
+from jaxhybrid import nullspace as _ns
+from jaxhybrid.errors import InvalidInputError, JaxHybridError, UnknownNameError
+from jaxhybrid.gmm import EMConfig
+
+FORMAT = "jaxhybrid-policy"
+FORMAT_VERSION = 1
+KINEMATICS = ("chain", "mjx", "pallas")
+NULLSPACES = ("constant", "rbf", "attractor")
+
+
+class DataWarning(UserWarning):
+    """The demonstrations and the settings disagree (start posture, durations, tau)."""
+
+
+def make_nullspace(kind: str, num_dofs: int, *, num_basis: int = 5, gain: float = 1.0, q_preferred=None):
+    """A null-space parameterisation by name: ``constant`` (the paper's N(theta) read as a constant
+    joint velocity), ``rbf`` (time-varying, ``num_basis`` RBFs in the phase) or ``attractor``."""
+    if kind == "constant":
+        return _ns.ConstantVelocity(num_dofs)
+    if kind == "rbf":
+        return _ns.RBFVelocity(num_dofs, int(num_basis))
+    if kind == "attractor":
+        qp = np.zeros(num_dofs) if q_preferred is None else np.asarray(q_preferred, float)
+        return _ns.PostureAttractor(num_dofs, float(gain), tuple(qp.tolist()))
+    raise UnknownNameError("nullspace", kind, NULLSPACES)
+
+
+def make_kinematics(robot, kind: str = "chain"):
+    """The kinematics backend of ``robot`` by name: ``chain`` (fast, pure JAX), ``mjx`` (MuJoCo
+    MJX, general and differentiable) or ``pallas`` (single-kernel GPU rollout of the IK pass)."""
+    if kind == "chain":
+        return robot.chain()
+    if kind == "mjx":
+        return robot.mjx()
+    if kind == "pallas":
+        from jaxhybrid import pallas_ik
+
+        return pallas_ik.pallas_from_robot(robot)
+    raise UnknownNameError("kinematics backend", kind, KINEMATICS)
+
+
+def _start_from(robot, demos, q_start) -> tuple[np.ndarray, str]:
+    if q_start is None or (isinstance(q_start, str) and q_start == "demos"):
+        return np.mean(np.asarray(demos.joints)[:, 0], axis=0), "demos"
+    if isinstance(q_start, str) and q_start == "robot":
+        return np.asarray(robot.q_start, float), "robot"
+    if isinstance(q_start, str):
+        return np.asarray(robot.keyframe_q(q_start), float), f"keyframe {q_start}"
+    q = np.asarray(q_start, dtype=float)
+    if q.shape != (robot.num_dofs,) or not np.all(np.isfinite(q)):
+        raise InvalidInputError("q_start", f"expected {robot.num_dofs} finite values, 'demos', 'robot' or a keyframe name, got {q_start!r}")
+    return q, "given"
+
+
+def _warn(msg: str, log: list) -> None:
+    log.append(msg)
+    warnings.warn(msg, DataWarning, stacklevel=3)
+
+
+def _durations(demos) -> np.ndarray:
+    if getattr(demos, "durations", None) is not None:
+        return np.asarray(demos.durations, float)
+    t = np.asarray(demos.time, float)
+    return t[:, -1] - t[:, 0]
+
+
+@dataclasses.dataclass(eq=False)
+class HybridPolicy:
+    """A fitted hybrid policy. Build it with :meth:`fit` or :meth:`load`.
+
+    Attributes:
+        model: the :class:`~jaxhybrid.hybrid.HybridModel` (both probabilistic DMPs, precomputation).
+        kin: kinematics backend (``kinematics``: its name).
+        robot: the :class:`~jaxhybrid.robot.Robot` (``None`` after :meth:`load` without one: the
+            chain backend is then rebuilt from the saved arrays).
+        nullspace: the null-space parameterisation N(theta).
+        params, config: traced cost hyper-parameters and static settings of the hybrid problem.
+        settings: :class:`~jaxhybrid.methods.MethodSettings` used by :meth:`adapt` by default.
+        info: what ``fit`` decided and measured (tau, start posture and its source, EM diagnostics,
+            the warnings it gave).
+    """
+
+    model: hybrid.HybridModel
+    kin: object
+    robot: object
+    nullspace: object
+    params: hybrid.HybridParams
+    config: hybrid.HybridConfig
+    settings: _methods.MethodSettings
+    kinematics: str = "chain"
+    info: dict = dataclasses.field(default_factory=dict)
+    nullspace_spec: dict = dataclasses.field(default_factory=dict)
+    _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    # ------------------------------------------------------------------ fit
+
+    @classmethod
+    def fit(cls, demos, robot, *, tau: float | None = None, q_start=None, nullspace: str = "constant",
+            num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
+            em: EMConfig = EMConfig(), params: hybrid.HybridParams | None = None,
+            config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
+            dmp_kwargs=None) -> "HybridPolicy":
+        """Fit both probabilistic DMPs on ``demos`` for ``robot`` (eager; validated before any compile).
+
+        Args:
+            demos: :class:`~jaxhybrid.demos.Demonstrations` (M, N) in both spaces.
+            robot: the :class:`~jaxhybrid.robot.Robot`.
+            tau: DMP time constant (s); default the mean recorded demonstration duration.
+            q_start: default start posture: ``None``/``"demos"`` (the demos' mean first posture),
+                ``"robot"`` (``robot.q_start``), a keyframe name of the model, or (D,) values.
+            nullspace: ``constant`` | ``rbf`` | ``attractor`` (see :func:`make_nullspace`).
+            kinematics: ``chain`` | ``mjx`` | ``pallas``.
+            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs.
+            params, config, settings: cost hyper-parameters, static problem settings, method settings.
+
+        Warns:
+            DataWarning: fk(q_start) more than 1 cm from the demos' Cartesian start; durations that
+            differ by more than 20 % without time normalisation; (N - 1) dt different from tau.
+        """
+        hybrid.check_demo_arrays(demos, robot)
+        if config is None:
+            config = hybrid.HybridConfig(num_components=num_components, em=em)
+        settings = settings or _methods.MethodSettings()
+        params = params or hybrid.make_hybrid_params()
+        if kinematics not in KINEMATICS:
+            raise UnknownNameError("kinematics backend", kinematics, KINEMATICS)
+        log: list[str] = []
+        durations = _durations(demos)
+        time = np.asarray(demos.time, float)
+        spans = time[:, -1] - time[:, 0]
+        if tau is None:
+            tau = float(np.mean(durations))
+            tau_source = "mean demonstration duration"
+        else:
+            tau_source = "given"
+        if not (isinstance(tau, (int, float, np.floating)) and np.isfinite(tau) and tau > 0):
+            raise InvalidInputError("tau", f"must be a positive number of seconds, got {tau!r}")
+        if np.max(spans) > 1.2 * np.min(spans):
+            _warn(f"demonstration durations differ by more than 20 % ({np.min(spans):.2f}-{np.max(spans):.2f} s) and "
+                  "they are not time-normalised: the DMPs use one time base (normalise time, e.g. "
+                  "DemoSource(time_normalisation=True))", log)
+        dt = float(np.median(np.diff(time, axis=-1)))
+        span = (time.shape[1] - 1) * dt
+        if abs(span - tau) > 0.01 * tau:
+            _warn(f"(N - 1) dt = {span:.3f} s differs from tau = {tau:.3f} s: the DMPs run at {tau:.3f} s while the "
+                  f"demonstrations last {span:.3f} s (leave tau unset to take it from the data)", log)
+        q0, q_source = _start_from(robot, demos, q_start)
+        lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+        if np.any(q0 < lo - 1e-9) or np.any(q0 > hi + 1e-9):
+            bad = [n for n, v, a, b in zip(robot.joint_names, q0, lo, hi) if v < a or v > b]
+            raise InvalidInputError("q_start", f"outside the joint limits at {', '.join(bad)}")
+        x0 = np.asarray(robot.reference_fk_and_jacobian(q0)[0])
+        x_demo = np.mean(np.asarray(demos.cartesian)[:, 0], axis=0)
+        gap = float(np.linalg.norm(x0 - x_demo))
+        if gap > 0.01:
+            _warn(f"fk(q_start) is {gap * 100:.1f} cm from the demonstrations' mean Cartesian start "
+                  f"(q_start from {q_source}); the adapted path starts at fk(q_start)", log)
+        kin = make_kinematics(robot, kinematics)
+        model, (cart_info, joint_info) = hybrid.fit_model(demos, robot, kin, q_start=q0, tau=float(tau), config=config,
+                                                          params=params, dmp_kwargs=dmp_kwargs)
+        ns_spec = {"kind": nullspace, "num_basis": int(num_basis), "gain": float(attractor_gain),
+                   "q_preferred": q0.tolist()}
+        ns = make_nullspace(nullspace, robot.num_dofs, num_basis=num_basis, gain=attractor_gain, q_preferred=q0)
+        info = {
+            "tau": float(tau), "tau_source": tau_source, "dt": dt, "num_demos": int(time.shape[0]),
+            "num_steps": int(time.shape[1]), "q_start": q0.tolist(), "q_start_source": q_source,
+            "start_gap_m": gap, "durations_s": durations.tolist(), "warnings": log,
+            "em": {name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter)}
+                   for name, i in (("cartesian", cart_info), ("joint", joint_info))},
+        }
+        return cls(model=model, kin=kin, robot=robot, nullspace=ns, params=params, config=config, settings=settings,
+                   kinematics=kinematics, info=info, nullspace_spec=ns_spec)
+
+    # ------------------------------------------------------------------ adapt
+
+    @property
+    def num_dofs(self) -> int:
+        return int(self.model.q_start.shape[-1])
+
+    def context(self, settings: _methods.MethodSettings | None = None) -> _methods.MethodContext:
+        """The :class:`~jaxhybrid.methods.MethodContext` of this policy (for the functional API)."""
+        return _methods.MethodContext(self.kin, self.nullspace, self.params, self.config, settings or self.settings)
+
+    def problem(self, goal, start=None) -> hybrid.HybridProblem:
+        """The eager, validated :class:`~jaxhybrid.hybrid.HybridProblem` of one goal (3,)."""
+        goal = hybrid.check_goals(goal, "goal")
+        if goal.ndim != 1:
+            raise InvalidInputError("goal", f"expected shape (3,), got {goal.shape}")
+        dtype = self.model.q_start.dtype
+        if start is None:
+            return hybrid.make_problem(self.model, jnp.asarray(goal, dtype), self.config)
+        q = self._check_start(start)
+        return hybrid.make_problem(self.model, jnp.asarray(goal, dtype), self.config, q_start=jnp.asarray(q, dtype),
+                                   kin=self.kin)
+
+    def _check_start(self, start) -> np.ndarray:
+        q = np.asarray(start, dtype=float)
+        if q.shape != (self.num_dofs,) or not np.all(np.isfinite(q)):
+            raise InvalidInputError("start", f"expected {self.num_dofs} finite joint values, got shape {q.shape}")
+        lo, hi = np.asarray(self.model.lower), np.asarray(self.model.upper)
+        if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
+            raise InvalidInputError("start", "outside the joint limits")
+        return q
+
+    def compiled(self, method: str, settings: _methods.MethodSettings | None = None, batched: bool = False):
+        """The jitted method (cached): ``fn(model, problem, key)``, vmapped over goals if ``batched``."""
+        settings = settings or self.settings
+        fn = _methods.get_method(method)
+        cache_key = (method, settings, batched)
+        if cache_key not in self._compiled:
+            ctx = self.context(settings)
+            one = lambda model, problem, key: fn(ctx, model, problem, key)  # noqa: E731
+            self._compiled[cache_key] = jax.jit(jax.vmap(one, in_axes=(None, 0, 0)) if batched else one)
+        return self._compiled[cache_key]
+
+    def adapt(self, goal, key=None, *, start=None, method: str = "hybrid",
+              settings: _methods.MethodSettings | None = None) -> _methods.AdaptResult:
+        """Adapt to a new Cartesian goal with a registered method.
+
+        Args:
+            goal: (3,) Cartesian goal, or (B, 3) goals (then the result has a leading axis B).
+            key: PRNG key (default ``jax.random.key(0)``); split over the B goals.
+            start: (D,) start posture (default: the policy's); no refit is needed.
+            method: a name of :func:`jaxhybrid.methods.registered_methods`.
+            settings: :class:`~jaxhybrid.methods.MethodSettings` (default: the policy's).
+
+        Returns:
+            :class:`~jaxhybrid.methods.AdaptResult` (NumPy arrays): the executed joint trajectory,
+            the IK pass at theta*, the hand path, the goal error, joint-limit violations, the cost
+            parts and the search trace.
+        """
+        _methods.get_method(method)  # unknown names fail before anything is built
+        goals = hybrid.check_goals(goal, "goal")
+        key = jax.random.key(0) if key is None else key
+        if goals.ndim == 1:
+            res = self.compiled(method, settings)(self.model, self.problem(goals, start), key)
+        else:
+            probs = [self.problem(g, start) for g in goals]
+            problems = jax.tree.map(lambda *a: jnp.stack(a), *probs)
+            res = self.compiled(method, settings, batched=True)(self.model, problems, jax.random.split(key, len(goals)))
+        return jax.tree.map(np.asarray, jax.device_get(res))
+
+    # ------------------------------------------------------------------ save / load
+
+    def save(self, path) -> Path:
+        """Write the policy to ``path`` (``.npz`` arrays + a JSON header inside it), atomically."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        arrays = {}
+        for prefix, tree in (("model", self.model), ("params", self.params), ("kin", self.kin)):
+            if prefix == "kin" and self.kinematics != "chain":
+                continue
+            for kp, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+                arrays[f"{prefix}{jax.tree_util.keystr(kp)}"] = np.asarray(leaf)
+        header = {
+            "format": FORMAT, "version": FORMAT_VERSION,
+            "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
+                       "num_dofs": self.num_dofs, "num_components": int(self.config.num_components)},
+            "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
+                       "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
+                       "exact_endpoint": self.config.exact_endpoint},
+            "settings": dataclasses.asdict(self.settings),
+            "nullspace": self.nullspace_spec, "kinematics": self.kinematics,
+            "kin_static": {"joint_types": list(getattr(self.kin, "joint_types", ())),
+                           "joint_names": list(getattr(self.kin, "joint_names", ()))},
+            "robot": None if self.robot is None else {"name": self.robot.name, "ee": self.robot.ee_name,
+                                                      "joint_names": list(self.robot.joint_names)},
+            "info": self.info,
+        }
+        arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path, robot=None) -> "HybridPolicy":
+        """Read a policy written by :meth:`save` (``allow_pickle=False``).
+
+        ``robot`` is needed for the ``mjx``/``pallas`` backends; without it a ``chain`` policy
+        rebuilds its kinematics from the saved arrays.
+        """
+        path = Path(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise InvalidInputError("path", f"cannot read {path} as a jaxhybrid policy ({exc})") from None
+        with data:
+            arrays = {k: data[k] for k in data.files}
+        if "__header__" not in arrays:
+            raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (no header)")
+        header = json.loads(arrays.pop("__header__").tobytes().decode())
+        if header.get("format") != FORMAT:
+            raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (format {header.get('format')!r})")
+        if header.get("version") != FORMAT_VERSION:
+            raise JaxHybridError(f"{path}: policy file version {header.get('version')} is not supported by this "
+                                 f"jaxhybrid (reads version {FORMAT_VERSION}); refit and save again")
+        c = header["config"]
+        config = hybrid.HybridConfig(num_components=c["num_components"], em=EMConfig(**c["em"]),
+                                     ik_feedback=c["ik_feedback"], cost_feedback=c["cost_feedback"],
+                                     exact_endpoint=c["exact_endpoint"])
+        sh = header["shapes"]
+        template_model = _model_template(sh, config)
+        model = _unflatten(template_model, arrays, "model", path)
+        params = _unflatten(hybrid.make_hybrid_params(), arrays, "params", path)
+        kinematics = header["kinematics"]
+        if robot is not None:
+            if header["robot"] and list(robot.joint_names) != header["robot"]["joint_names"]:
+                raise InvalidInputError("robot", f"joints {list(robot.joint_names)} differ from the policy's "
+                                                 f"{header['robot']['joint_names']}")
+            kin = make_kinematics(robot, kinematics)
+        elif kinematics == "chain":
+            from jaxhybrid.kinematics import ChainKinematics
+
+            st = header["kin_static"]
+            leaves = {k[len("kin."):]: v for k, v in arrays.items() if k.startswith("kin.")}
+            kin = ChainKinematics(**{k: jnp.asarray(v) for k, v in leaves.items()},
+                                  joint_types=tuple(st["joint_types"]), joint_names=tuple(st["joint_names"]))
+        else:
+            raise InvalidInputError("robot", f"the {kinematics!r} backend needs the robot: load(path, robot=...)")
+        ns = header["nullspace"]
+        nspace = make_nullspace(ns["kind"], sh["num_dofs"], num_basis=ns["num_basis"], gain=ns["gain"],
+                                q_preferred=ns["q_preferred"])
+        return cls(model=model, kin=kin, robot=robot, nullspace=nspace, params=params, config=config,
+                   settings=_methods.MethodSettings(**header["settings"]), kinematics=kinematics,
+                   info=header["info"], nullspace_spec=ns)
+
+
+def _model_template(shapes: dict, config: hybrid.HybridConfig):
+    """The pytree structure of a HybridModel of the saved shapes (no computation: eval_shape)."""
+    from jaxhybrid.dmp import make_dmp_params
+
+    m, n, d = shapes["num_demos"], shapes["num_steps"], shapes["num_dofs"]
+    dtype = jnp.result_type(float)
+    p_cart, p_joint = make_dmp_params(3, tau=1.0, dt=0.01), make_dmp_params(d, tau=1.0, dt=0.01)
+    spec = lambda *s: jax.ShapeDtypeStruct(s, dtype)  # noqa: E731
+    return jax.eval_shape(
+        lambda pc, pj, c, j, q, x, lo, hi, fl: hybrid.fit_model_arrays(
+            pc, pj, c, j, q, x, lo, hi, fl, num_components=config.num_components, em_config=config.em)[0],
+        p_cart, p_joint, spec(m, n, 3), spec(m, n, d), spec(d), spec(3), spec(d), spec(d), spec())
+
+
+def _unflatten(template, arrays: dict, prefix: str, path):
+    leaves_with_path, treedef = jax.tree_util.tree_flatten_with_path(template)
+    out = []
+    for kp, leaf in leaves_with_path:
+        name = f"{prefix}{jax.tree_util.keystr(kp)}"
+        if name not in arrays:
+            raise InvalidInputError("path", f"{path} lacks the array {name!r} (damaged or incompatible file)")
+        arr = arrays[name]
+        if tuple(arr.shape) != tuple(leaf.shape):
+            raise InvalidInputError("path", f"{path}: array {name!r} has shape {arr.shape}, expected {tuple(leaf.shape)}")
+        out.append(jnp.asarray(arr))
+    return jax.tree_util.tree_unflatten(treedef, out)
