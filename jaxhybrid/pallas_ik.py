@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.ik import IKParams, IKResult, _sigma_and_lambda2, _sym3_adjugate
+from jaxhybrid.ik import IKParams, IKResult, _fill_zero_rows, _sigma_and_lambda2, _sym3_adjugate
 from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 
@@ -267,13 +267,13 @@ def _dot(a, b):
 
 
 def _dls_lists(jac, r, v, dt, params: IKParams, like):
-    """:func:`jaxhybrid.ik._dls_step` on per-joint lists: dq (D entries) and sigma_min."""
+    """:func:`jaxhybrid.ik._dls_step` on per-joint lists: dq (D entries), sigma_min and lambda^2."""
     j0, j1, j2 = jac
     vdt = [vi * dt for vi in v]
     w = [_sub(r[k], _dot(jac[k], vdt)) for k in range(3)]
     gram = [_dot(j0, j0), _dot(j0, j1), _dot(j0, j2), _dot(j1, j1), _dot(j1, j2), _dot(j2, j2)]
     gram = [g + like if isinstance(g, float) else g for g in gram]
-    a00, a01, a02, a11, a12, a22 = gram
+    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(tuple(gram), params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
@@ -281,7 +281,7 @@ def _dls_lists(jac, r, v, dt, params: IKParams, like):
     y1 = (c01 * w[0] + c11 * w[1] + c12 * w[2]) * inv_det
     y2 = (c02 * w[0] + c12 * w[1] + c22 * w[2]) * inv_det
     dq = [_add(vdt[i], _mul(j0[i], y0), _mul(j1[i], y1), _mul(j2[i], y2)) for i in range(len(v))]
-    return dq, sigma
+    return dq, sigma, lam2
 
 
 def _velocity(nullspace, theta, s, q, dtype):
@@ -345,7 +345,7 @@ def _make_kernel(st: _Static, num_steps: int, per_lane_seq: bool, dtype):
             return [seq_ref[4 * n + k] for k in range(4)]
 
         def body(n, carry):
-            q, prev, min_sigma, max_err2, max_viol = carry
+            q, prev, min_sigma, max_err2, max_viol, max_lam2 = carry
             tx, ty, tz, s = load(n)
             target = (tx, ty, tz)
             pos, jac = _fk_jac(consts, list(q))
@@ -353,16 +353,16 @@ def _make_kernel(st: _Static, num_steps: int, per_lane_seq: bool, dtype):
             err2 = sum((pos[k] - prev[k]) ** 2 for k in range(3))
             r = [target[k] - pos[k] for k in range(3)] if st.feedback else [target[k] - prev[k] for k in range(3)]
             v = _velocity(ns, theta, s, q, dtype)
-            dq, sigma = _dls_lists(jac, r, v, dt, params, zero)
+            dq, sigma, lam2 = _dls_lists(jac, r, v, dt, params, zero)
             q_new = tuple(q[i] + dq[i] for i in range(d))
             return (q_new, target, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                    jnp.maximum(max_viol, _violation(q_new, lower, upper)))
+                    jnp.maximum(max_viol, _violation(q_new, lower, upper)), jnp.maximum(max_lam2, lam2))
 
         prev0 = tuple(load(0)[:3])
-        init = (tuple(q), prev0, jnp.full((bh,), jnp.inf, dtype), zero, _violation(q, lower, upper))
-        q, _, min_sigma, max_err2, max_viol = jax.lax.fori_loop(1, num_steps, body, init)
+        init = (tuple(q), prev0, jnp.full((bh,), jnp.inf, dtype), zero, _violation(q, lower, upper), zero)
+        q, _, min_sigma, max_err2, max_viol, max_lam2 = jax.lax.fori_loop(1, num_steps, body, init)
         pos, _ = _fk_jac(consts, list(q))
-        rows = list(q) + [x + zero if isinstance(x, float) else x for x in pos] + [min_sigma, max_err2, max_viol]
+        rows = list(q) + [x + zero if isinstance(x, float) else x for x in pos] + [min_sigma, max_err2, max_viol, max_lam2]
         for i, row in enumerate(rows):
             out_ref[i, :] = row.astype(dtype)
 
@@ -377,7 +377,7 @@ def _pallas_call(st: _Static, lane_in, seq, num_steps: int):
     rows_in, lanes = lane_in.shape
     per_lane = seq.ndim == 2
     dtype = lane_in.dtype
-    rows_out = kin.num_dofs + 6
+    rows_out = kin.num_dofs + 7
     kernel = _make_kernel(st, num_steps, per_lane, dtype)
     seq_spec = (pl.BlockSpec((seq.shape[0], bh), lambda i: (0, i)) if per_lane
                 else pl.BlockSpec((seq.shape[0],), lambda i: (0,)))
@@ -422,10 +422,11 @@ def _impl(st: _Static, q0, path, thetas, phase, dt, damping, threshold):
         seq = jnp.concatenate([path, phase[:, None]], axis=-1).reshape(4 * num_steps).astype(dtype)
     out = _pallas_call(st, lane_in, seq, num_steps)[:, :h]
     q_final, ee = out[:d].T, out[d:d + 3].T
-    min_sigma, max_err2, max_viol = out[d + 3], out[d + 4], out[d + 5]
+    min_sigma, max_err2, max_viol, max_lam2 = out[d + 3], out[d + 4], out[d + 5], out[d + 6]
     goal = path[:, -1] if path.ndim == 3 else path[-1][None, :]
     final_err2 = jnp.sum((ee - goal) ** 2, axis=-1)
-    return (q_final, ee, jnp.sqrt(final_err2), jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma, max_viol)
+    return (q_final, ee, jnp.sqrt(final_err2), jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma, max_viol,
+            jnp.sqrt(max_lam2))
 
 
 @functools.lru_cache(maxsize=64)
@@ -533,7 +534,7 @@ def ik_pass_batch_pallas(kin, q0, path, thetas, nullspace, phase, dt, params: IK
     st = _Static(kin, nullspace, bool(feedback), interp)
     cast = lambda x: x.astype(dtype)  # noqa: E731
     out = _batched_fn(st)(cast(q0), cast(path), cast(thetas), cast(phase), cast(dt), cast(damping), cast(threshold))
-    q_final, ee, final_error, max_error, min_sigma, max_viol = out
+    q_final, ee, final_error, max_error, min_sigma, max_viol, max_damping = out
     return IKResult(q_final=q_final, q=None, ee_final=ee, final_error=final_error, max_error=max_error,
-                    min_sigma=min_sigma, max_limit_violation=max_viol)
+                    min_sigma=min_sigma, max_limit_violation=max_viol, max_damping=max_damping)
 

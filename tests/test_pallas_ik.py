@@ -18,7 +18,7 @@ from jaxhybrid.errors import InvalidInputError, JaxHybridError
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 from jaxhybrid.pallas_ik import PallasKinematics, ik_pass_batch_pallas, make_kinematics, pallas_from_robot
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.robot import load_robot
+from jaxhybrid.robot import load_robot, planar_arm
 
 TOL_Q, TOL_X = 1e-4, 1e-5
 N = 40
@@ -64,11 +64,11 @@ def _compare(robot, nspace, feedback=True, h=6, block_lanes=4):
     a, b = _compile(both, thetas)(thetas)
     assert b.q is None and b.q_final.shape == (h, robot.num_dofs) and b.ee_final.shape == (h, 3)
     assert b.q_final.dtype == jnp.float32
-    for field in ("final_error", "max_error", "min_sigma", "max_limit_violation"):
+    for field in ("final_error", "max_error", "min_sigma", "max_limit_violation", "max_damping"):
         assert getattr(b, field).shape == (h,)
         # sigma_min is the square root of a float32 eigenvalue: near a singularity it carries ~sqrt(1e-7) of
         # rounding in either backend, hence its looser tolerance
-        np.testing.assert_allclose(getattr(b, field), getattr(a, field), atol=1e-3 if field == "min_sigma" else 1e-5,
+        np.testing.assert_allclose(getattr(b, field), getattr(a, field), atol=1e-3 if field in ("min_sigma", "max_damping") else 1e-5,
                                    err_msg=field)
     np.testing.assert_allclose(b.q_final, a.q_final, atol=TOL_Q, rtol=0)
     np.testing.assert_allclose(b.ee_final, a.ee_final, atol=TOL_X, rtol=0)
@@ -76,10 +76,9 @@ def _compare(robot, nspace, feedback=True, h=6, block_lanes=4):
     assert float(jnp.max(jnp.std(a.q_final, axis=0))) > 1e-3
 
 
-@pytest.mark.parametrize("nspace_name", ["constant", "rbf", "posture"])
-def test_matches_chain_coman(nspace_name):
+def test_matches_chain_coman():
     robot = coman()
-    _compare(robot, _nullspaces(robot)[nspace_name])
+    _compare(robot, _nullspaces(robot)["constant"], h=5, block_lanes=8)  # 5 lanes padded to 8
 
 
 def _menagerie(shared, name):
@@ -88,19 +87,26 @@ def _menagerie(shared, name):
     return load_robot(shared / "menagerie-iiwa14-kinematic" / "iiwa14_kinematic.xml", ee="attachment_site")
 
 
-@pytest.mark.parametrize("name,nspace_name", [("panda", "rbf"), ("iiwa14", "posture")])
+# every parameterisation on two robots (COMAN's larger chain compiles slowly in interpret mode; the GPU
+# command, experiments/benchmarks/bench_gpu.py, checks all nine robot x parameterisation pairs at 700 steps)
+@pytest.mark.parametrize("name,nspace_name", [("panda", "rbf"), ("panda", "posture"), ("iiwa14", "constant"),
+                                              ("iiwa14", "posture")])
 def test_matches_chain_menagerie(shared_data, name, nspace_name):
     robot = _menagerie(shared_data, name)
     _compare(robot, _nullspaces(robot)[nspace_name])
 
 
 def test_vmap_over_goals_folds_into_lanes_open_loop():
-    """vmap (per-goal paths and thetas, open-loop eq. 6) matches the chain, with 3 lanes padded to 8."""
-    robot = coman()
-    nspace = ConstantVelocity(robot.num_dofs)
+    """vmap (per-goal paths and thetas, open-loop eq. 6, RBF) matches the chain, 3 lanes padded to 8.
+
+    On a planar arm, whose Jacobian has a zero row (the chain leaves it out of sigma_min and the damping).
+    """
+    robot = planar_arm(4)
+    nspace = RBFVelocity(robot.num_dofs, 3)
     q0, path, thetas, phase = _case(robot, nspace, h=3)
+    path = path.at[:, 2].set(path[0, 2])  # stay in the arm's plane
     pk = pallas_from_robot(robot, block_lanes=8, interpret=True)
-    paths = jnp.stack([path, path + 0.01 * jnp.linspace(0.0, 1.0, N)[:, None]])
+    paths = jnp.stack([path, path + 0.01 * jnp.linspace(0.0, 1.0, N)[:, None] * jnp.array([[1.0, -1.0, 0.0]])])
     ths = jnp.stack([thetas, -thetas])
     params = ik.make_ik_params()
     run = lambda kin: jax.vmap(lambda p, th: ik.ik_pass_batch(kin, q0, p, th, nspace, phase, 0.01, params,  # noqa: E731
@@ -110,6 +116,8 @@ def test_vmap_over_goals_folds_into_lanes_open_loop():
     assert got.q_final.shape == (2, 3, robot.num_dofs)
     np.testing.assert_allclose(got.q_final, ref.q_final, atol=TOL_Q, rtol=0)
     np.testing.assert_allclose(got.ee_final, ref.ee_final, atol=TOL_X, rtol=0)
+    np.testing.assert_allclose(got.min_sigma, ref.min_sigma, atol=1e-3)
+    assert float(jnp.max(jnp.abs(got.q_final[0] - got.q_final[1]))) > 1e-3  # the two goals differ
 
 
 def test_wrapper_interface_and_pytree():

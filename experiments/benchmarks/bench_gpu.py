@@ -139,6 +139,8 @@ def pallas_check_section(kernel_opts):
                                max_dsigma=float(jnp.max(jnp.abs(a.min_sigma - b.min_sigma))),
                                max_d_final_error=float(jnp.max(jnp.abs(a.final_error - b.final_error))),
                                max_d_violation=float(jnp.max(jnp.abs(a.max_limit_violation - b.max_limit_violation))),
+                               max_d_damping=(float(jnp.max(jnp.abs(a.max_damping - b.max_damping)))
+                                              if a.max_damping is not None else None),
                                finite=bool(jnp.all(jnp.isfinite(b.q_final))))
                     row["pass"] = row["finite"] and row["max_dq"] <= TOL_Q and row["max_dx"] <= TOL_X
                 except Exception as e:  # noqa: BLE001
