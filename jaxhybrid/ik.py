@@ -314,6 +314,9 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
     dtype = jnp.result_type(q0, path)
     q0, path = q0.astype(dtype), path.astype(dtype)
 
+    if isinstance(kin, ChainKinematics):
+        return _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback, store_trajectory, dtype)
+
     def step(carry, xs):
         q, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
@@ -333,6 +336,49 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
     ee_final = kin.fk(q_final)
     final_err2 = jnp.sum((ee_final - path[-1]) ** 2)
     traj = jnp.concatenate([q0[None], qs], axis=0) if store_trajectory else None
+    return IKResult(q_final=q_final, q=traj, ee_final=ee_final, final_error=jnp.sqrt(final_err2),
+                    max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
+                    max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
+
+
+def _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback, store_trajectory, dtype) -> IKResult:
+    """:func:`ik_pass` for the chain backend, with the joints carried as a list of D entries.
+
+    Same arithmetic as the generic loop; stacking the FK/Jacobian-dependent entries into a (D,)
+    vector inside the scan made XLA:CPU recompute them per use (see :func:`_dls_step`), which on
+    the Sawyer cost ~250 us per step under vmap.
+    """
+    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
+
+    def violation(qs):
+        return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
+
+    def fk_jac(qs):
+        pos, jac = fk_jacobian_lists(kin, qs)
+        full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
+        return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
+
+    def step(carry, xs):
+        qs, min_sigma, max_err2, max_viol, max_lam2 = carry
+        target, prev_target, s = xs
+        pos, jac = fk_jac(qs)
+        err2 = sum((pos[k] - prev_target[k]) ** 2 for k in range(3))
+        r = [target[k] - pos[k] for k in range(3)] if feedback else [target[k] - prev_target[k] for k in range(3)]
+        v = nullspace.velocity(theta, s, jnp.stack(qs)).astype(dtype)
+        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, _entries(v), dt, params)
+        q_new = [a + b for a, b in zip(qs, dq)]
+        carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
+                 jnp.maximum(max_viol, violation(q_new)), jnp.maximum(max_lam2, lam2))
+        return carry, (q_new if store_trajectory else None)
+
+    qs0 = [q0[i] for i in range(q0.shape[0])]
+    init = (qs0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0.0, dtype), violation(qs0), jnp.asarray(0.0, dtype))
+    (qs, min_sigma, max_err2, max_viol, max_lam2), hist = jax.lax.scan(step, init, (path[1:], path[:-1], phase[1:]))
+    q_final = jnp.stack(qs)
+    pos, _ = fk_jac(qs)
+    ee_final = jnp.stack(pos)
+    final_err2 = jnp.sum((ee_final - path[-1]) ** 2)
+    traj = jnp.concatenate([q0[None], jnp.stack(hist, axis=-1)], axis=0) if store_trajectory else None
     return IKResult(q_final=q_final, q=traj, ee_final=ee_final, final_error=jnp.sqrt(final_err2),
                     max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
                     max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))

@@ -20,4 +20,5 @@ hydra:
     dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
     subdir: ${hydra.job.num}
   job:
+    name: evaluate   # the log file: <run folder>/evaluate.log
     chdir: false

@@ -6,5 +6,7 @@ num_goals: 100
 goal_seed: 0
 figures: false
 hydra:
+  job:
+    name: random_goals
   run:
     dir: outputs/random_goals/${task.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}

@@ -19,4 +19,5 @@ hydra:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
     subdir: ${hydra.job.num}
   job:
+    name: run   # the log file: <run folder>/run.log
     chdir: false

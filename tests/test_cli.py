@@ -1,0 +1,85 @@
+"""The installed ``jaxhybrid`` command: run and evaluate on a user's robot and files, from any folder."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import jaxhybrid as jh
+from tests.test_policy import _planar_demos
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["robot=custom", "robot.name=planar", "robot.start=demos", "demos=files", "task.tau=null", "demos.num_steps=null",
+        "optimizer.num_updates=2", "optimizer.num_rollouts=4", "cost.num_components=2", "figures=false"]
+
+
+def _jaxhybrid(args, cwd, timeout=600):
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-m", "jaxhybrid.cli", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("user")
+    robot = jh.planar_arm(3)
+    (d / "arm.xml").write_text(jh.robot.planar_xml(3))
+    demos = _planar_demos(robot, num=3)
+    jh.save_npz(demos, d / "demos.npz")
+    return d, demos
+
+
+def test_run_on_a_users_robot_and_demos_from_another_folder(files):
+    d, demos = files
+    goal = (demos.cartesian[0, -1] + [0.02, 0.0, 0.0]).round(4).tolist()
+    out = d / "run"
+    res = _jaxhybrid(["run", *TINY, f"robot.path={d / 'arm.xml'}", "robot.ee=ee", f"demos.path={d / 'demos.npz'}",
+                      f"task.goals=[{goal}]", "methods=[hybrid,theta0,joint_prior]", f"hydra.run.dir={out}"], cwd=d)
+    assert res.returncode == 0, res.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["methods"]) == {"hybrid", "theta0", "joint_prior"}
+    for name, v in m["methods"].items():
+        assert max(v["goal_error_mm"]) < 1.0, name
+    assert m["policy"]["tau"] == pytest.approx(2.0)
+    assert (out / "policy.npz").is_file() and (out / ".hydra" / "config.yaml").is_file()
+    assert "[hybrid]" in (out / "run.log").read_text()  # the run's story is in hydra's log
+    loaded = jh.HybridPolicy.load(out / "policy.npz")
+    assert loaded.num_dofs == 3
+
+
+def test_evaluate_leave_one_out_from_the_command_line(files):
+    d, _ = files
+    out = d / "loo"
+    res = _jaxhybrid(["evaluate", *TINY, f"robot.path={d / 'arm.xml'}", "robot.ee=ee", f"demos.path={d / 'demos.npz'}",
+                      "evaluate.methods=[theta0,joint_prior]", "evaluate.num_seeds=1", f"hydra.run.dir={out}"], cwd=d)
+    assert res.returncode == 0, res.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["num_folds"] == 3 and m["methods"] == ["theta0", "joint_prior"]
+    assert (out / "folds.csv").read_text().count("\n") == 1 + 3 * 4
+
+
+def test_bad_settings_name_the_setting(files):
+    d, _ = files
+    res = _jaxhybrid(["run", "optimizer.num_rollouts=abc"], cwd=d)
+    assert res.returncode != 0 and "optimizer.num_rollouts" in res.stderr
+    res = _jaxhybrid(["run", "optimizer.c_typo=3"], cwd=d)
+    assert res.returncode != 0 and "c_typo" in res.stderr
+    res = _jaxhybrid(["run", "robot=custom", "robot.path=/nonexistent/arm.xml", "robot.ee=ee", "demos=files",
+                      "demos.path=x.npz", f"hydra.run.dir={d / 'bad'}"], cwd=d)
+    assert res.returncode == 2 and "/nonexistent/arm.xml" in res.stderr
+    assert "robot.path" in (d / "bad" / "error.txt").read_text()
+    res = _jaxhybrid(["nope"], cwd=d)
+    assert res.returncode == 2 and "evaluate" in res.stdout
+
+
+def test_configs_are_inside_the_package():
+    from importlib import resources
+
+    root = resources.files("jaxhybrid") / "configs"
+    names = {p.name for p in root.iterdir()}
+    assert {"run.yaml", "evaluate.yaml", "robot", "demos", "task"} <= names
+    assert (root / "demos" / "sawyer_pouring.yaml").is_file()
+
