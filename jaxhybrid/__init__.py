@@ -9,7 +9,9 @@ is the subpackage ``jaxhybrid.paper``.
 """
 
 from jaxhybrid.costs import CostParts
-from jaxhybrid.demos import Demonstrations, load_csv, load_npz, make_demonstrations, save_npz
+from jaxhybrid import datasets, evaluate
+from jaxhybrid.demos import DemoSource, Demonstrations, load_csv, load_demos, load_npz, make_demonstrations, save_hdf5, save_npz
+from jaxhybrid.evaluate import leave_one_out
 from jaxhybrid.dmp import (
     AffineRollout,
     DMPParams,
@@ -53,6 +55,7 @@ from jaxhybrid.paper.teacher import Teacher, coman_teacher
 __version__ = "0.1.0"
 
 __all__ = [
+    "DemoSource", "datasets", "evaluate", "leave_one_out", "load_demos", "save_hdf5",
     "AdaptResult", "DataWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
     "make_nullspace", "register_method", "registered_methods", "ReferenceTracking",
     "COMAN_GOALS", "COMAN_Q_START", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",

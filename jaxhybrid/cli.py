@@ -113,7 +113,7 @@ def make_policy(cfg: dict, robot, demos):
 
     c, opt = cfg["cost"], cfg["optimizer"]
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
-    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(),
+    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(max_iter=300, tol=1e-3),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
                                   exact_endpoint=bool(c["exact_endpoint"]))
     settings = MethodSettings(num_updates=int(opt["num_updates"]), num_rollouts=int(opt["num_rollouts"]),

@@ -133,7 +133,7 @@ class HybridPolicy:
     @classmethod
     def fit(cls, demos, robot, *, tau: float | None = None, q_start=None, nullspace: str = "constant",
             num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
-            em: EMConfig = EMConfig(), params: hybrid.HybridParams | None = None,
+            em: EMConfig = EMConfig(max_iter=300, tol=1e-3), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
             dmp_kwargs=None) -> "HybridPolicy":
         """Fit both probabilistic DMPs on ``demos`` for ``robot`` (eager; validated before any compile).
@@ -146,7 +146,10 @@ class HybridPolicy:
                 ``"robot"`` (``robot.q_start``), a keyframe name of the model, or (D,) values.
             nullspace: ``constant`` | ``rbf`` | ``attractor`` (see :func:`make_nullspace`).
             kinematics: ``chain`` | ``mjx`` | ``pallas``.
-            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs.
+            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs. The
+                default tolerance is scikit-learn's (1e-3 on the mean log-likelihood): EM runs in
+                float32, where a mean log-likelihood of order 10 resolves only ~1e-6, so the
+                library-wide 1e-6 would often end "unconverged" on rounding noise.
             params, config, settings: cost hyper-parameters, static problem settings, method settings.
 
         Warns:
@@ -192,8 +195,16 @@ class HybridPolicy:
             _warn(f"fk(q_start) is {gap * 100:.1f} cm from the demonstrations' mean Cartesian start "
                   f"(q_start from {q_source}); the adapted path starts at fk(q_start)", log)
         kin = make_kinematics(robot, kinematics)
+        from jaxhybrid.gmm import warn_if_degenerate
+
         model, (cart_info, joint_info) = hybrid.fit_model(demos, robot, kin, q_start=q0, tau=float(tau), config=config,
                                                           params=params, dmp_kwargs=dmp_kwargs)
+        for what, inf in (("Cartesian GMM", cart_info), ("joint GMM", joint_info)):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                warn_if_degenerate(inf, config.em, what)
+            for w in caught:
+                _warn(str(w.message), log)
         ns_spec = {"kind": nullspace, "num_basis": int(num_basis), "gain": float(attractor_gain),
                    "q_preferred": q0.tolist()}
         ns = make_nullspace(nullspace, robot.num_dofs, num_basis=num_basis, gain=attractor_gain, q_preferred=q0)
