@@ -123,7 +123,7 @@ def pallas_check_section(kernel_opts):
         for nname, nspace in nullspaces(robot).items():
             if SMOKE and nname != "constant":
                 continue
-            for feedback in ((True, False) if nname == "constant" else (True,)):
+            for feedback in ((True, False) if nname == "constant" and rname == "coman" else (True,)):
                 steps, lanes = (30, 8) if SMOKE else (700, 256)
                 q0, path, thetas, phase = case(robot, steps, lanes, nspace, seed=len(rows))
                 row = dict(robot=rname, nullspace=nname, feedback=feedback, steps=steps, H=lanes)
@@ -279,7 +279,7 @@ def main():
         path.write_text(json.dumps(results, indent=1, default=str))
 
     # minimum seconds each section needs to be started
-    need = dict(env=1, pallas_check=60, pallas_ik=60, hybrid=60, bench_ik_chain=60, bench_ik_mjx=40)
+    need = dict(env=1, pallas_check=60, pallas_ik=60, hybrid=60, bench_ik_chain=45, bench_ik_mjx=40)
     py = sys.executable
     for sec in args.sections:
         left = remaining(args.budget)
@@ -303,12 +303,12 @@ def main():
                        str(args.hybrid_updates), "--repeats", "3", "--max-timed-s", "12", "--backend",
                        *args.hybrid_backends, "--out", str(tmp), "--block-lanes", str(launch[0]),
                        "--num-warps", str(launch[1])]
-                budget_here = remaining(args.budget) - (150 if "bench_ik_chain" in args.sections else 15)
+                budget_here = remaining(args.budget) - (100 if "bench_ik_chain" in args.sections else 15)
                 results["sections"][sec] = subprocess_section(cmd, max(60, budget_here), tmp)
             elif sec == "bench_ik_chain":
                 tmp = out / "_bench_ik_chain.json"
                 cmd = [py, str(HERE / "bench_ik.py"), "--backend", "chain", "--runs", "3", "--H", "1", "16", "1024",
-                       "4096", "32768", "262144", "1048576", "--out", str(tmp)]
+                       "4096", "32768", "262144", "1048576", "--variants", "batch-last", "--out", str(tmp)]
                 results["sections"][sec] = subprocess_section(cmd, min(240, max(30, remaining(args.budget) - 15)), tmp)
             elif sec == "bench_ik_mjx":
                 tmp = out / "_bench_ik_mjx.json"

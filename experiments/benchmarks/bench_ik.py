@@ -63,6 +63,8 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=700)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--mjx-max-H", type=int, default=16, help="largest H timed with MJX")
+    parser.add_argument("--variants", nargs="+", choices=["batch-last", "vmap"], default=["batch-last", "vmap"],
+                        help="chain variants to time (MJX always runs vmap)")
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
@@ -101,6 +103,8 @@ def main(argv=None):
             for name, fn in variants(kin, tag):
                 if tag == "mjx" and name.endswith("batch-last"):
                     continue  # MJX falls back to vmap
+                if tag == "chain" and name.split("/")[1] not in args.variants:
+                    continue
                 t = time.perf_counter()
                 compiled = jax.jit(fn).lower(thetas).compile()
                 comp = time.perf_counter() - t
