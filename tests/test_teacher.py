@@ -68,3 +68,56 @@ def test_minimum_jerk_profile():
     s = minimum_jerk(u)
     assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) >= 0)
     np.testing.assert_allclose(minimum_jerk(np.array([0.5])), 0.5)
+
+
+# ----------------------------------------------------------------------------- teacher families
+
+from jaxhybrid.paper.teacher import FAMILIES, demo_sets, teacher_family  # noqa: E402
+
+GOAL = np.array([0.3, -0.18, 0.17])
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_every_family_reaches_its_goals_within_limits(robot, family):
+    sets = demo_sets(robot, family, num_sets=3, num_demos=2, num_steps=80)
+    assert len(sets) == 3
+    finals = []
+    for teacher, (t, x, q, goals) in sets:
+        assert teacher.family == family
+        assert np.all(np.linalg.norm(x[:, -1] - goals, axis=1) < 1e-3)
+        assert np.all(q >= robot.lower - 1e-12) and np.all(q <= robot.upper + 1e-12)
+        np.testing.assert_allclose(q[:, 0], np.broadcast_to(robot.q_start, q[:, 0].shape), atol=1e-9)
+        finals.append(q[0, -1])
+    if family != "minimal":  # different demonstrators (persons) of one family differ
+        assert np.ptp(np.array(finals), axis=0).max() > 0.02
+
+
+def test_minimal_motion_moves_less_than_the_posture_style(robot):
+    q_min = teacher_family(robot, "minimal", num_steps=60).joint_trajectory(GOAL)
+    q_pos = teacher_family(robot, "posture", num_steps=60).joint_trajectory(GOAL)
+    travel = lambda q: np.linalg.norm(q[-1] - q[0])  # noqa: E731
+    assert travel(q_min) < 0.6 * travel(q_pos), (travel(q_min), travel(q_pos))
+
+
+def test_goal_following_turns_the_torso_towards_the_goal(robot):
+    teacher = teacher_family(robot, "goal_following", num_steps=40)
+    yaw = robot.joint_names.index("WaistYaw")
+    left, right = teacher.joint_trajectory([0.28, -0.12, 0.15]), teacher.joint_trajectory([0.22, -0.28, 0.15])
+    assert left[-1, yaw] - right[-1, yaw] > 0.15  # posture family differs by much less
+    post = teacher_family(robot, "posture", num_steps=40)
+    assert abs(post.joint_trajectory([0.28, -0.12, 0.15])[-1, yaw] - post.joint_trajectory([0.22, -0.28, 0.15])[-1, yaw]) \
+        < left[-1, yaw] - right[-1, yaw]
+
+
+def test_time_varying_excursion_is_in_the_null_space(robot):
+    tv, post = teacher_family(robot, "time_varying", num_steps=100), teacher_family(robot, "posture", num_steps=100)
+    _, x_tv, q_tv = tv.demonstrate(GOAL)
+    _, x_po, q_po = post.demonstrate(GOAL)
+    np.testing.assert_allclose(q_tv[-1], q_po[-1], atol=1e-9)  # same end posture
+    assert np.max(np.abs(q_tv[40] - q_po[40])) > 0.15  # a different posture mid-reach
+    assert np.max(np.linalg.norm(x_tv - x_po, axis=1)) < 0.03  # nearly the same hand path
+
+
+def test_bad_family(robot):
+    with pytest.raises(InvalidInputError, match="family"):
+        teacher_family(robot, "lazy")

@@ -17,6 +17,26 @@ How the teacher moves towards a Cartesian goal ``g`` (all host-side NumPy + MuJo
 3. ``striking``: a wind-up away from the target, then a fast minimum-jerk swing through the target
    that ends, at rest, at ``q_g`` (the goal is the end of the swing).
 
+Teacher families (``family``), four plausible ways a person resolves the arm's redundancy; each
+is written from how a demonstrator might move, not from what any adaptation method needs:
+
+* ``"posture"`` -- the style above: every reach ends near one preferred posture (torso turned and
+  bent, elbow out and strongly flexed), whatever the goal.
+* ``"minimal"`` -- minimal motion: the preferred posture is the start posture, so the final posture
+  is the IK solution closest to where the arm already is (a demonstrator who moves as little as
+  possible).
+* ``"goal_following"`` -- the preferred posture moves with the goal: the torso turns towards the
+  goal's azimuth and bends towards a low goal, and the elbow opens for a far goal (a person who
+  "faces" the target and stretches for it).
+* ``"time_varying"`` -- the redundancy resolution changes during the movement: the posture style
+  at the end, but on the way the demonstrator leans into the reach with the torso and swings the
+  elbow out, a joint excursion projected into the hand's null space (so the hand path is that of
+  the posture style to first order) that peaks mid-reach and returns to zero at the end.
+
+:func:`teacher_family` builds one; its ``person`` seed jitters the preferred posture by a few
+degrees (different demonstrators of one family), and :func:`demo_sets` draws several demonstration
+sets (one per seed) of a family.
+
 Variation between demonstrations is controlled by one seed: goals scattered around the nominal
 goal, wave amplitude and phase timing jittered by a few percent. Because the teacher can
 demonstrate any goal, ``demonstrate(goal)`` with the nominal style is the ground truth for an
@@ -33,6 +53,9 @@ import numpy as np
 from jaxhybrid.errors import InvalidInputError
 
 TASKS = ("handshake", "striking")
+FAMILIES = ("posture", "minimal", "goal_following", "time_varying")
+#: goal around which the goal-following style equals the posture style (the handshake demo goal)
+REFERENCE_GOAL = (0.25, -0.20, 0.15)
 
 # Style of the teacher on COMAN (radians), by joint name; joints not named keep their start value.
 COMAN_HANDSHAKE_STYLE: Mapping[str, float] = {
@@ -88,8 +111,16 @@ class Teacher:
     waves: int = 1
     wave_amplitude: float = 0.35  # rad, elbow
     windup_fraction: float = 0.45
+    family: str = "posture"
+    #: goal_following: rad of WaistYaw per rad of goal azimuth, WaistSag per m of goal height below
+    #: the reference, RElbj opening per m of goal distance beyond the reference
+    goal_gains: tuple = (0.8, 1.5, 3.0)
+    #: time_varying: peak of the null-space excursion (rad) of WaistYaw, WaistSag, RShYaw, RElbj
+    excursion: tuple = (0.35, 0.15, 0.3, -0.3)
 
     def __post_init__(self):
+        if self.family not in FAMILIES:
+            raise InvalidInputError("family", f"must be one of {FAMILIES}, got {self.family!r}")
         if self.task not in TASKS:
             raise InvalidInputError("task", f"must be one of {TASKS}, got {self.task!r}")
         unknown = sorted(set(self.style) - set(self.joint_names))
@@ -99,17 +130,31 @@ class Teacher:
             raise InvalidInputError("num_steps/duration", "need num_steps >= 3 and duration > 0")
 
     # ----------------------------------------------------------------- postures
-    def style_posture(self) -> np.ndarray:
+    def _set(self, q, name, delta):
+        if name in self.joint_names:
+            q[self.joint_names.index(name)] += delta
+
+    def style_posture(self, goal=None) -> np.ndarray:
+        """The preferred posture of the family (for ``goal_following`` it depends on ``goal``)."""
         q = np.array(self.q_start, dtype=float)
+        if self.family == "minimal":
+            return np.clip(q, self.lower, self.upper)
         for name, value in self.style.items():
             q[self.joint_names.index(name)] = value
+        if self.family == "goal_following" and goal is not None:
+            g, r = np.asarray(goal, dtype=float), np.asarray(REFERENCE_GOAL)
+            k_yaw, k_sag, k_elb = self.goal_gains
+            d_az = np.arctan2(g[1], g[0]) - np.arctan2(r[1], r[0])
+            self._set(q, "WaistYaw", k_yaw * d_az)
+            self._set(q, "WaistSag", k_sag * (r[2] - g[2]))
+            self._set(q, "RElbj", k_elb * (np.linalg.norm(g) - np.linalg.norm(r)))
         return np.clip(q, self.lower, self.upper)
 
     def final_posture(self, goal, *, iters: int = 400, tol: float = 1e-6) -> tuple[np.ndarray, float]:
         """IK of ``goal`` with a null-space pull towards the style posture; returns (q_g, error in m)."""
         goal = np.asarray(goal, dtype=float)
         q = np.array(self.q_start, dtype=float)
-        q_style = self.style_posture()
+        q_style = self.style_posture(goal)
         margin = 1e-3
         # first with the pull towards the style, then (if a limit blocks the goal) without it
         for pull_gain in (0.2, 0.0):
@@ -155,7 +200,26 @@ class Teacher:
             wind = minimum_jerk(u / t_wind)
             swing = minimum_jerk((u - t_wind) / 0.25)  # fast swing, then a still follow-through
             q = self.q_start + wind * (q_back - self.q_start) + swing * (q_goal - q_back)
+        if self.family == "time_varying":
+            q = self._nullspace_excursion(q, u[:, 0], amplitude_scale)
         return np.clip(q, self.lower, self.upper)
+
+    def _nullspace_excursion(self, q, u, amplitude_scale):
+        """Add a joint excursion, projected into the hand's null space at every sample, peaking
+        mid-reach (``sin^2`` bump over the first 80 % of the movement, zero at both ends)."""
+        d = np.zeros(q.shape[1])
+        for name, value in zip(("WaistYaw", "WaistSag", "RShYaw", "RElbj"), self.excursion):
+            self._set(d, name, value * amplitude_scale)
+        bump = np.sin(np.pi * np.clip(u / 0.8, 0.0, 1.0)) ** 2
+        out = np.array(q)
+        for n in range(q.shape[0]):
+            if bump[n] == 0.0:
+                continue
+            _, jac = self.fk_jac(q[n])
+            pinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-6 * np.eye(3))
+            out[n] = q[n] + bump[n] * (d - pinv @ (jac @ d))
+        margin = 1e-3
+        return np.clip(out, self.lower + margin, self.upper - margin)
 
     def demonstrate(self, goal, *, amplitude_scale: float = 1.0, timing_scale: float = 1.0):
         """One demonstration in both spaces: (time (N,), cartesian (N,3), joints (N,D))."""
@@ -184,9 +248,10 @@ class Teacher:
         return np.stack(out_t), np.stack(out_x), np.stack(out_q), goal + offsets
 
 
-def coman_teacher(robot, task: str = "handshake", **kwargs) -> Teacher:
+def coman_teacher(robot, task: str = "handshake", *, style=None, **kwargs) -> Teacher:
     """The teacher for the built-in COMAN robot (``jaxhybrid.paper.coman.coman()``) and a task."""
-    style = COMAN_HANDSHAKE_STYLE if task == "handshake" else COMAN_STRIKING_STYLE
+    if style is None:
+        style = COMAN_HANDSHAKE_STYLE if task == "handshake" else COMAN_STRIKING_STYLE
     return Teacher(
         fk_jac=robot.reference_fk_and_jacobian,
         joint_names=tuple(robot.joint_names),
@@ -197,3 +262,31 @@ def coman_teacher(robot, task: str = "handshake", **kwargs) -> Teacher:
         style=dict(style),
         **kwargs,
     )
+
+
+def teacher_family(robot, family: str = "posture", task: str = "handshake", *, person: int = 0,
+                   jitter: float = 0.08, **kwargs) -> Teacher:
+    """A COMAN teacher of one family (see the module docstring).
+
+    ``person`` seeds a jitter of the style posture (each styled joint moves by ``jitter`` rad times
+    a standard normal; ``person = 0`` keeps the nominal style): several demonstrators of one family.
+    """
+    if family not in FAMILIES:
+        raise InvalidInputError("family", f"must be one of {FAMILIES}, got {family!r}")
+    base = COMAN_HANDSHAKE_STYLE if task == "handshake" else COMAN_STRIKING_STYLE
+    style = dict(base)
+    if person:
+        rng = np.random.default_rng(1000 + int(person))
+        style = {k: float(v + jitter * rng.standard_normal()) for k, v in base.items()}
+    return coman_teacher(robot, task, style=style, family=family, **kwargs)
+
+
+def demo_sets(robot, family: str, task: str = "handshake", *, num_sets: int = 3, num_demos: int = 6,
+              goal=REFERENCE_GOAL, spread: float = 0.04, **kwargs):
+    """``num_sets`` demonstration sets of a family: set ``i`` is demonstrator ``person = i`` with
+    demo seed ``i``. Returns a list of (teacher, (time, cartesian, joints, goals))."""
+    out = []
+    for i in range(int(num_sets)):
+        teacher = teacher_family(robot, family, task, person=i, **kwargs)
+        out.append((teacher, teacher.demonstrations(goal, num_demos, spread=spread, seed=i)))
+    return out
