@@ -24,7 +24,6 @@ import dataclasses
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
-from importlib import resources
 from pathlib import Path
 
 import mujoco

@@ -39,13 +39,16 @@ def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
 
 
 def test_hydra_configs_compose_to_the_defaults():
-    hydra = pytest.importorskip("hydra")
+    pytest.importorskip("hydra")
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    with initialize_config_dir(config_dir=str(REPO / "configs"), version_base="1.3"):
-        cfg = OmegaConf.to_container(compose("config"), resolve=True)
-        striking = OmegaConf.to_container(compose("config", overrides=["task=striking", "optimizer=pibb"]), resolve=True)
+    from jaxhybrid import cli
+
+    cli._register()
+    with initialize_config_dir(config_dir=str(REPO / "jaxhybrid" / "configs"), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("run"), resolve=True)
+        striking = OmegaConf.to_container(compose("run", overrides=["task=striking", "optimizer=pibb"]), resolve=True)
     cfg.pop("hydra", None)
     merged = merge(DEFAULTS, cfg)  # every key of the config is known to the experiment
     assert merged["optimizer"]["c"] == 3.0 and merged["optimizer"]["sigma_eps"] == 1e-4

@@ -1,12 +1,10 @@
 """HybridPolicy: data defaults and warnings, adapt from any start, save/load bitwise, dtype."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxhybrid as jh
-from jaxhybrid import hybrid
 from jaxhybrid.errors import InvalidInputError, JaxHybridError, UnknownNameError
 from jaxhybrid.policy import DataWarning, HybridPolicy
 

@@ -15,6 +15,7 @@ import tempfile
 import time
 from importlib import metadata
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Callable
 
 import jax
@@ -130,8 +131,12 @@ def setup(cfg: dict, robot=None):
     return robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig
 
 
-def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = print) -> dict:
-    """Run the configured experiment and write figures + ``metrics.json`` into ``out_dir``."""
+class Stage(SimpleNamespace):
+    """The record handed from one stage of the experiment to the next (prepare, optimise, evaluate, write)."""
+
+
+def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = print) -> Stage:
+    """Stage 1: validate every setting, build the robot, the teacher's demos, the model and the problems."""
     cfg = merge(DEFAULTS, cfg)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -159,6 +164,15 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     truth_x = np.stack([tr[1] for tr in truths])
     problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
 
+    return Stage(**{k: v for k, v in locals().items() if k in _PREPARED})
+
+
+_PREPARED = {'cfg', 'out', 't_start', 'goals', 'opt', 'sconfig', 'num_updates', 'robot', 'nspace', 'sparams', 'kin', 'teacher', 'demos', 'demo_goals', 'model', 'em_info', 'params', 'hconfig', 'num_runs', 'num_goals', 'truths', 'truth_q', 'truth_x', 'problems'}
+
+
+def optimise(st: Stage, progress: Callable[[str], None] = print) -> Stage:
+    """Stage 2: the theta = 0 baseline, the eq.-15 search (goals x runs, one call per chunk), Adam and CMA-ES."""
+    cfg, goals, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.goals, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
     # ---- baseline (theta = 0)
     base_fn = jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig))
     cbase, tbase, base, _ = _timed(base_fn, problems)
@@ -229,7 +243,15 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
         cma_res = (c_cma, w_cma, e_trace, cma_final)
         progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({w_cma:.1f} s)")
 
-    # ---- metrics
+    return Stage(**{**vars(st), **{k: v for k, v in locals().items() if k in _OPTIMISED}})
+
+
+_OPTIMISED = {'cbase', 'tbase', 'base', 'theta0', 'key', 'c_search', 'w_search', 'theta', 'cost_curve', 'theta_hist', 'eval_runs', 'eval_goals', 'final', 'initial', 'grad_res', 'cma_res'}
+
+
+def evaluate(st: Stage) -> dict:
+    """Stage 3: every score of every method against the teacher's ground truth (a JSON-ready dict)."""
+    cfg, goals, sconfig, num_updates, demo_goals, em_info, num_runs, num_goals, truth_q, cbase, tbase, base, c_search, w_search, theta, final, initial, grad_res, cma_res = st.cfg, st.goals, st.sconfig, st.num_updates, st.demo_goals, st.em_info, st.num_runs, st.num_goals, st.truth_q, st.cbase, st.tbase, st.base, st.c_search, st.w_search, st.theta, st.final, st.initial, st.grad_res, st.cma_res
     metrics = {"settings": cfg, "versions": versions(), "goals": {}, "timing": {}}
     metrics["timing"] = {
         "search": {"compile_s": c_search, "wall_s": w_search,
@@ -277,6 +299,12 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
                             "joint_rms_to_teacher_rad": float(joint_rms(fr.q[g], truth_q[g])),
                             "cartesian_rms_to_dmp_mm": float(fr.cartesian_rms[g]) * 1e3}
         metrics["goals"][f"goal{g}"] = gm
+    return metrics
+
+
+def write(st: Stage, metrics: dict, progress: Callable[[str], None] = print) -> dict:
+    """Stage 4: ``metrics.json`` (atomically) and the figures into the run folder."""
+    cfg, out, t_start, sconfig, robot, nspace, kin, demos, model, params, hconfig, truth_q, truth_x, problems, base, cost_curve, theta_hist, final, grad_res, cma_res = st.cfg, st.out, st.t_start, st.sconfig, st.robot, st.nspace, st.kin, st.demos, st.model, st.params, st.hconfig, st.truth_q, st.truth_x, st.problems, st.base, st.cost_curve, st.theta_hist, st.final, st.grad_res, st.cma_res
     metrics["total_wall_s"] = time.perf_counter() - t_start
     write_json_atomic(out / "metrics.json", metrics)
     progress(f"[metrics] written {out / 'metrics.json'}")
@@ -288,6 +316,13 @@ def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", pro
     metrics["total_wall_s"] = time.perf_counter() - t_start
     write_json_atomic(out / "metrics.json", metrics)
     return metrics
+
+
+def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = print) -> dict:
+    """Run the configured experiment (prepare, optimise, evaluate, write) into ``out_dir``."""
+    st = prepare(cfg, out_dir, progress)
+    st = optimise(st, progress)
+    return write(st, evaluate(st), progress)
 
 
 def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q, truth_x, cost_curve,
