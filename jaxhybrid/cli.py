@@ -232,16 +232,40 @@ def _app(config_name: str, body):
 
     @hydra.main(config_path="configs", config_name=config_name, version_base="1.3")
     def main(cfg):
+        from hydra.types import RunMode
+
         logging.getLogger("jax").setLevel(logging.WARNING)
-        out_dir = HydraConfig.get().runtime.output_dir
+        hc = HydraConfig.get()
+        out_dir = hc.runtime.output_dir
+        multirun = hc.mode == RunMode.MULTIRUN
         try:
             body(OmegaConf.to_container(cfg, resolve=True), out_dir, progress=log.info)
-        except JaxHybridError as exc:
+        except JaxHybridError as exc:  # a clear message, no traceback; the job folder keeps it
             Path(out_dir, "error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
+            log.error("%s", exc)
             print(f"error: {exc}", file=sys.stderr)
-            raise SystemExit(2) from None
+            if not multirun:
+                raise SystemExit(2) from None
+        except Exception:  # an unexpected failure: its traceback goes to the job folder too
+            import traceback
+
+            Path(out_dir, "traceback.txt").write_text(traceback.format_exc())
+            log.exception("job failed")
+            if not multirun:  # in a sweep the other jobs go on
+                raise
 
     return main
+
+
+def _refuse_finished_run_dir(overrides) -> None:
+    """A run pointed at a finished run's folder would rewrite its ``.hydra/`` next to the old results."""
+    for o in overrides:
+        if o.startswith("hydra.run.dir="):
+            folder = Path(o.split("=", 1)[1])
+            if (folder / "metrics.json").exists():
+                print(f"error: hydra.run.dir={folder} holds a finished run (metrics.json); choose another folder",
+                      file=sys.stderr)
+                raise SystemExit(2)
 
 
 def main(argv=None) -> None:
@@ -261,6 +285,7 @@ def main(argv=None) -> None:
                                        "seed", "figures")}, out, num_goals=int(cfg["num_goals"]),
                   seed=int(cfg["goal_seed"]), progress=progress))}
     config_name, body = bodies[command]
+    _refuse_finished_run_dir(rest)
     sys.argv = [f"jaxhybrid {command}"] + rest
     _app(config_name, body)()
 

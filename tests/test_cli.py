@@ -71,6 +71,8 @@ def test_bad_settings_name_the_setting(files):
                       "demos.path=x.npz", f"hydra.run.dir={d / 'bad'}"], cwd=d)
     assert res.returncode == 2 and "/nonexistent/arm.xml" in res.stderr
     assert "robot.path" in (d / "bad" / "error.txt").read_text()
+    res = _jaxhybrid(["run", "seed=1.5"], cwd=d)
+    assert res.returncode != 0 and "seed" in res.stderr
     res = _jaxhybrid(["nope"], cwd=d)
     assert res.returncode == 2 and "evaluate" in res.stdout
 
@@ -83,3 +85,27 @@ def test_configs_are_inside_the_package():
     assert {"run.yaml", "evaluate.yaml", "robot", "demos", "task"} <= names
     assert (root / "demos" / "sawyer_pouring.yaml").is_file()
 
+
+
+def test_a_finished_run_folder_is_not_rewritten(files):
+    d, _ = files
+    done = d / "done"
+    (done / ".hydra").mkdir(parents=True)
+    (done / "metrics.json").write_text("{}")
+    (done / ".hydra" / "config.yaml").write_text("old: true\n")
+    res = _jaxhybrid(["run", f"hydra.run.dir={done}"], cwd=d)
+    assert res.returncode == 2 and "finished run" in res.stderr
+    assert (done / ".hydra" / "config.yaml").read_text() == "old: true\n"
+
+
+def test_interrupted_json_write_leaves_no_temp_file(tmp_path):
+    from jaxhybrid.paper.experiment import write_json_atomic
+
+    class Boom:
+        pass
+
+    (tmp_path / "metrics.json").write_text('{"old": 1}')
+    with pytest.raises(TypeError):
+        write_json_atomic(tmp_path / "metrics.json", {"x": Boom()})
+    assert (tmp_path / "metrics.json").read_text() == '{"old": 1}'
+    assert not list(tmp_path.glob("*.tmp"))

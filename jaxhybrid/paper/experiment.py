@@ -75,9 +75,16 @@ def write_json_atomic(path: Path, data) -> None:
     """Write JSON through a temporary file in the same folder and rename (never a half file)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2, default=float)
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=2, default=float)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt or a serialisation error leaves no half file and no temp file
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> Callable:
