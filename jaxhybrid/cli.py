@@ -235,6 +235,7 @@ def _app(config_name: str, body):
         from hydra.types import RunMode
 
         logging.getLogger("jax").setLevel(logging.WARNING)
+        logging.captureWarnings(True)  # DataWarning & co. land in the run log too
         hc = HydraConfig.get()
         out_dir = hc.runtime.output_dir
         multirun = hc.mode == RunMode.MULTIRUN

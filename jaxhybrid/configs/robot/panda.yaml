@@ -2,5 +2,5 @@
 name: panda
 path: menagerie-panda-kinematic/panda_nohand_kinematic.xml
 ee: attachment_site
-start: demos
+start: home          # the model's keyframe
 data_root: ../shared/data
