@@ -27,7 +27,8 @@ from jaxhybrid import costs as _costs
 from jaxhybrid.dmp import AffineRollout, affine_rollout, apply_affine, endpoint_goal, make_dmp_params
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig, EMInfo
-from jaxhybrid.ik import IKParams, ik_increment, ik_pass, ik_pass_batch, make_ik_params
+from jaxhybrid.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass_batch, make_ik_params
+from jaxhybrid.kinematics import ChainKinematics
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
 
 
@@ -307,7 +308,10 @@ def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, i
     else:
         dxi = problem.path[1:] - problem.path[:-1]
     null_vel = jax.vmap(nullspace.velocity, in_axes=(None, 0, 0))(theta, inputs[1:], q_prev)
-    dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt, params.ik)
+    if isinstance(kin, ChainKinematics):  # all steps at once on per-joint entries (see ik.ik_increments)
+        dq_ik, sigma = ik_increments(kin, q_prev, dxi, null_vel, dt, params.ik)
+    else:
+        dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt, params.ik)
     mismatch = _costs.mismatch_cost(q[1:] - q_prev, dq_ik, model.precisions[1:])
     parts = _costs.hybrid_cost(
         params.gamma, mismatch, _costs.joint_limit_cost(q, model.lower, model.upper), _costs.smoothness_cost(q)

@@ -271,9 +271,32 @@ def ik_increment(kin, q: jax.Array, dxi: jax.Array, null_velocity: jax.Array, dt
     Returns:
         ``(dq, sigma_min)``: (D,) and (). Vmappable over every array argument.
     """
+    if isinstance(kin, ChainKinematics):
+        dq, sigma = ik_increments(kin, q[None], dxi[None], null_velocity[None], dt, params)
+        return dq[0], sigma[0]
     _, jac = kin.fk_and_jacobian(q)
     dq, sigma, _ = _dls_step(jac[0], jac[1], jac[2], dxi, null_velocity, dt, params)
     return dq, sigma
+
+
+def ik_increments(kin: ChainKinematics, q: jax.Array, dxi: jax.Array, null_velocity: jax.Array, dt,
+                  params: IKParams) -> tuple[jax.Array, jax.Array]:
+    """:func:`ik_increment` for M states at once on the chain backend: q (M, D), dxi (M, 3),
+    null_velocity (M, D) -> dq (M, D), sigma (M,).
+
+    Computed on per-joint entries of shape (M,), with no (3, D) Jacobian stacked per state: under
+    nested vmaps (folds x seeds x rollouts x steps) the stacked form made XLA:CPU recompute the
+    FK entries per use (measured: the cost of 4 Sawyer folds x 33 rollouts 1.7 s, against 10 ms
+    for one fold).
+    """
+    dtype = jnp.result_type(q, dxi)
+    qs = [q[:, i] for i in range(q.shape[-1])]
+    _, jac = fk_jacobian_lists(kin, qs)
+    full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
+    rows = [[full(x) for x in row] for row in jac]
+    v = [null_velocity[:, i] for i in range(q.shape[-1])]
+    dq, sigma, _ = _dls_step(rows[0], rows[1], rows[2], [dxi[:, k] for k in range(3)], v, dt, params)
+    return jnp.stack(dq, axis=-1), sigma
 
 
 def _violation(q, lower, upper):
