@@ -45,6 +45,7 @@ from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 from jaxhybrid.methods import AdaptResult, MethodContext, MethodSettings, get_method, register_method, registered_methods
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
 from jaxhybrid.policy import DataWarning, HybridPolicy, make_kinematics, make_nullspace
+from jaxhybrid import variants  # noqa: E402,F401  (registers hybrid_residual, issue 9)
 from jaxhybrid.robot import Robot, load_robot, planar_arm
 from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
 from jaxhybrid.tracking import ReferenceTracking
