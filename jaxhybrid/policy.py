@@ -323,6 +323,7 @@ class HybridPolicy:
                 np.savez(fh, **arrays)
                 fh.flush()
                 os.fsync(fh.fileno())
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
@@ -409,3 +410,9 @@ def _unflatten(template, arrays: dict, prefix: str, path):
             raise InvalidInputError("path", f"{path}: array {name!r} has shape {arr.shape}, expected {tuple(leaf.shape)}")
         out.append(jnp.asarray(arr))
     return jax.tree_util.tree_unflatten(treedef, out)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

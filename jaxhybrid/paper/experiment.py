@@ -80,6 +80,7 @@ def write_json_atomic(path: Path, data) -> None:
             json.dump(data, fh, indent=2, default=float)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files
         os.replace(tmp, path)
     except BaseException:  # an interrupt or a serialisation error leaves no half file and no temp file
         if os.path.exists(tmp):
@@ -469,3 +470,9 @@ def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int 
     plots._save(fig, out / "fig_random_goals.png")
     progress(f"[random goals] hybrid better on {result['fraction_hybrid_better'] * 100:.0f}% of goals; written {out}")
     return result
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
