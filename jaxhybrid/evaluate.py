@@ -31,7 +31,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxhybrid import hybrid, methods as _methods
+from jaxhybrid.demo_files import atomic_write
 from jaxhybrid.errors import InvalidInputError
 
 REFERENCES = ("mean_of_demos", "joint_pdmp")
@@ -201,18 +201,8 @@ def summarise(results: dict) -> dict:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path) as tmp:
+        tmp.write_text(text)
 
 
 def write_results(result: dict, out_dir, *, figure: bool = True, title: str = "") -> dict:
@@ -280,9 +270,3 @@ def paired_dots_figure(path, per_fold: dict, fold_names, *, ylabel: str, title: 
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     os.replace(tmp, path)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -210,7 +210,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     dtype = _default_dtype()
     q0 = jnp.asarray(q0, dtype)
     # each probabilistic DMP is fitted by one jitted call (compiled once per shapes); the rest is eager
-    fit = _jitted_fit()
+    fit = _fit_jit
     cart_j, joints_j = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
     cart_dmp, cart_info = fit(p_cart, cart_j, num_components=int(config.num_components), em_config=config.em)
     joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em)
@@ -223,14 +223,8 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     return model, infos
 
 
-_FIT_CACHE = {}
-
-
-def _jitted_fit():
-    """One jitted :func:`fit_prob_dmp` shared by every caller (compiled once per shapes and settings)."""
-    if "fit" not in _FIT_CACHE:
-        _FIT_CACHE["fit"] = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
-    return _FIT_CACHE["fit"]
+#: One jitted :func:`fit_prob_dmp` shared by every eager caller (compiled once per shapes and settings).
+_fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
 
 
 def check_goals(goals, field_name: str = "goals") -> np.ndarray:

@@ -291,9 +291,7 @@ def ik_increments(kin: ChainKinematics, q: jax.Array, dxi: jax.Array, null_veloc
     """
     dtype = jnp.result_type(q, dxi)
     qs = [q[:, i] for i in range(q.shape[-1])]
-    _, jac = fk_jacobian_lists(kin, qs)
-    full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
-    rows = [[full(x) for x in row] for row in jac]
+    _, rows = _fk_jac_lists(kin, qs, dtype)
     v = [null_velocity[:, i] for i in range(q.shape[-1])]
     dq, sigma, _ = _dls_step(rows[0], rows[1], rows[2], [dxi[:, k] for k in range(3)], v, dt, params)
     return jnp.stack(dq, axis=-1), sigma
@@ -364,6 +362,19 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
                     max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
 
 
+def _fk_jac_lists(kin: ChainKinematics, qs: list, dtype):
+    """FK and Jacobian entries of the chain on per-joint entries, constants broadcast to arrays."""
+    pos, jac = fk_jacobian_lists(kin, qs)
+    full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
+    return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
+
+
+def _violation_lists(kin: ChainKinematics, qs: list):
+    """Largest distance beyond a joint limit over the per-joint entries ``qs``."""
+    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
+    return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
+
+
 def _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback, store_trajectory, dtype) -> IKResult:
     """:func:`ik_pass` for the chain backend, with the joints carried as a list of D entries.
 
@@ -371,15 +382,8 @@ def _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback,
     vector inside the scan made XLA:CPU recompute them per use (see :func:`_dls_step`), which on
     the Sawyer cost ~250 us per step under vmap.
     """
-    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
-
-    def violation(qs):
-        return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
-
-    def fk_jac(qs):
-        pos, jac = fk_jacobian_lists(kin, qs)
-        full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
-        return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
+    violation = lambda qs: _violation_lists(kin, qs)  # noqa: E731
+    fk_jac = lambda qs: _fk_jac_lists(kin, qs, dtype)  # noqa: E731
 
     def step(carry, xs):
         qs, min_sigma, max_err2, max_viol, max_lam2 = carry
@@ -448,15 +452,8 @@ def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams,
     path_t = (jnp.transpose(path, (1, 2, 0)) if path.ndim == 3 else path).astype(dtype)  # (N,3,H) or (N,3)
     theta_t = thetas.T.astype(dtype)  # (P, H)
     velocity = jax.vmap(nullspace.velocity, in_axes=(1, None, 1), out_axes=1)
-    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
-
-    def violation(qs):  # max over joints of the distance beyond the limits, per rollout
-        return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
-
-    def fk_jac(qs):
-        pos, jac = fk_jacobian_lists(kin, qs)
-        full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
-        return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
+    violation = lambda qs: _violation_lists(kin, qs)  # noqa: E731
+    fk_jac = lambda qs: _fk_jac_lists(kin, qs, dtype)  # noqa: E731
 
     # the joints travel as a list of D (H,) entries: no (D, H) stacking inside the loop (see _dls_step)
     def step(carry, xs):

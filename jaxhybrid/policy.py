@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -35,6 +33,7 @@ import numpy as np
 
 from jaxhybrid import hybrid, methods as _methods
 from jaxhybrid import nullspace as _ns
+from jaxhybrid.demo_files import atomic_write
 from jaxhybrid.errors import InvalidInputError, JaxHybridError, UnknownNameError
 from jaxhybrid.gmm import EMConfig
 
@@ -316,19 +315,9 @@ class HybridPolicy:
             "info": self.info,
         }
         arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
+        with atomic_write(path) as tmp:
+            with open(tmp, "wb") as fh:
                 np.savez(fh, **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
         return path
 
     @classmethod
@@ -410,9 +399,3 @@ def _unflatten(template, arrays: dict, prefix: str, path):
             raise InvalidInputError("path", f"{path}: array {name!r} has shape {arr.shape}, expected {tuple(leaf.shape)}")
         out.append(jnp.asarray(arr))
     return jax.tree_util.tree_unflatten(treedef, out)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

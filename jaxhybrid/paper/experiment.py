@@ -9,9 +9,7 @@ variant and CMA-ES, and writes figures and ``metrics.json`` (atomically) into ``
 from __future__ import annotations
 
 import json
-import os
 import platform
-import tempfile
 import time
 from importlib import metadata
 from pathlib import Path
@@ -26,6 +24,7 @@ import optax
 from jaxhybrid import hybrid, nullspace as ns
 from jaxhybrid.paper import plots
 from jaxhybrid.config import defaults
+from jaxhybrid.demo_files import atomic_write
 from jaxhybrid.demos import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig
@@ -74,18 +73,8 @@ def versions() -> dict:
 def write_json_atomic(path: Path, data) -> None:
     """Write JSON through a temporary file in the same folder and rename (never a half file)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2, default=float)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:  # an interrupt or a serialisation error leaves no half file and no temp file
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, default=float))
 
 
 def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> Callable:
@@ -470,9 +459,3 @@ def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int 
     plots._save(fig, out / "fig_random_goals.png")
     progress(f"[random goals] hybrid better on {result['fraction_hybrid_better'] * 100:.0f}% of goals; written {out}")
     return result
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
