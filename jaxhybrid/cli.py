@@ -4,6 +4,9 @@
                                        robot + demo set adapted to task.goals with every method in ``methods``
     jaxhybrid evaluate [overrides]     leave-one-demo-out (default: the 15 Sawyer pouring demos)
     jaxhybrid random-goals [overrides] the paper's task on random reachable goals
+    jaxhybrid sweep [overrides]        traced hyper-parameters (c, gamma, sigma_eps, D floor, seeds, goals)
+                                       swept as one batched, compiled call
+    jaxhybrid collect FOLDER [...]     one table (CSV + markdown) and a figure from a multirun/sweep folder
 
 Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
 :mod:`jaxhybrid.config`. This is the only module that reads configs; it builds objects and hands
@@ -23,7 +26,11 @@ import numpy as np
 from jaxhybrid.errors import InvalidInputError, JaxHybridError
 
 log = logging.getLogger("jaxhybrid")
-COMMANDS = ("run", "evaluate", "random-goals")
+COMMANDS = ("run", "evaluate", "random-goals", "sweep", "collect")
+#: Commands implemented in other modules: name -> (hydra config name or None, "module:function").
+#: A hydra command's function is ``body(cfg: dict, out_dir: str, progress) -> dict``; a plain one
+#: (config name None) is ``main(argv: list[str]) -> int`` and parses its own arguments.
+PLUGINS = {"sweep": ("sweep", "jaxhybrid.sweep:sweep_command"), "collect": (None, "jaxhybrid.collect:main")}
 
 
 def _resolve(path: str, root: str | None) -> str:
@@ -285,6 +292,15 @@ def main(argv=None) -> None:
                   {k: cfg[k] for k in ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik",
                                        "seed", "figures")}, out, num_goals=int(cfg["num_goals"]),
                   seed=int(cfg["goal_seed"]), progress=progress))}
+    if command in PLUGINS:
+        import importlib
+
+        config_name, target = PLUGINS[command]
+        module, func = target.split(":")
+        fn = getattr(importlib.import_module(module), func)
+        if config_name is None:
+            raise SystemExit(fn(rest) or 0)
+        bodies[command] = (config_name, fn)
     config_name, body = bodies[command]
     _refuse_finished_run_dir(rest)
     sys.argv = [f"jaxhybrid {command}"] + rest
