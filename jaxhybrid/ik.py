@@ -154,6 +154,56 @@ def _fill_zero_rows(gram, params: IKParams):
     return diag(a00, 0), off(a01, 0, 1), off(a02, 0, 2), diag(a11, 1), off(a12, 1, 2), diag(a22, 2)
 
 
+FLAT_DIRECTION_TOL = 1e-8
+"""A unit direction u with :math:`\\|J^T u\\|^2 \\le` FLAT_DIRECTION_TOL :math:`\\|J\\|_F^2` is left out of the task."""
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _leave_out_flat_direction(gram, rows, params: IKParams):
+    """J J^T with a direction the chain cannot move in (in any orientation) left out of the task.
+
+    The candidate u is the eigenvector of the smallest eigenvalue of the 3x3 ``gram`` (the
+    normalised largest cross product of two rows of :math:`J J^T - \\lambda_{min} I`). The test is
+    made on J itself, :math:`\\|J^T u\\|^2 \\le` :data:`FLAT_DIRECTION_TOL` :math:`\\|J\\|_F^2`, not
+    on :math:`\\lambda_{min}` (which carries float32 rounding of the Gram entries, ~1e-7
+    :math:`\\|J\\|_F^2`): whatever the accuracy of u, a unit u that passes is a direction in which
+    the hand cannot move. Such a direction gets :math:`\\max(\\|J\\|_F^2, \\epsilon^2)\\, u u^T` added,
+    which removes it from :math:`\\sigma_{min}` and the damping and leaves the step unchanged to
+    rounding (:math:`J^T u \\approx 0`). A tilted planar arm thus steps as the same arm in the x-y
+    plane (where :func:`_fill_zero_rows` already removed the zero z row, so nothing is added).
+
+    ``rows``: the 3 rows of J as lists of D entries (arrays, or Python floats for constant zeros).
+    Call it after :func:`_fill_zero_rows` and before :func:`_sigma_and_lambda2`.
+    """
+    a00, a01, a02, a11, a12, a22 = gram
+    lam = _sym3_min_eig(*gram)
+    b = ((a00 - lam, a01, a02), (a01, a11 - lam, a12), (a02, a12, a22 - lam))
+    crosses = (_cross(b[0], b[1]), _cross(b[0], b[2]), _cross(b[1], b[2]))
+    norms = [c[0] * c[0] + c[1] * c[1] + c[2] * c[2] for c in crosses]
+    first = (norms[0] >= norms[1]) & (norms[0] >= norms[2])
+    second = jnp.logical_not(first) & (norms[1] >= norms[2])
+    pick = lambda x: jnp.where(first, x[0], jnp.where(second, x[1], x[2]))  # noqa: E731
+    nn = pick(norms)
+    inv = 1.0 / jnp.sqrt(jnp.maximum(nn, _TINY))
+    u = [pick([c[k] for c in crosses]) * inv for k in range(3)]
+    g = [u[0] * x + u[1] * y + u[2] * z for x, y, z in zip(rows[0], rows[1], rows[2])]
+    s = _lsum([x * x for x in g])
+    total = a00 + a11 + a22
+    flat = (s <= FLAT_DIRECTION_TOL * total) & (nn > _TINY) & (total > 0)
+    add = jnp.where(flat, jnp.maximum(total, params.singular_threshold ** 2), 0.0)
+    return (a00 + add * u[0] * u[0], a01 + add * u[0] * u[1], a02 + add * u[0] * u[2],
+            a11 + add * u[1] * u[1], a12 + add * u[1] * u[2], a22 + add * u[2] * u[2])
+
+
+def _task_gram(gram, rows, params: IKParams):
+    """:math:`J J^T` of the task: zero rows (:func:`_fill_zero_rows`), then a flat direction in any
+    orientation (:func:`_leave_out_flat_direction`) left out."""
+    return _leave_out_flat_direction(_fill_zero_rows(gram, params), rows, params)
+
+
 def _sigma_and_lambda2(gram, params: IKParams):
     sigma = jnp.sqrt(jnp.maximum(_sym3_min_eig(*gram), _TINY))
     ratio = sigma / params.singular_threshold
@@ -194,7 +244,7 @@ def _dls_step(j0, j1, j2, r, v, dt, params: IKParams):
     w = [r[k] - dot(rows[k], vdt) for k in range(3)]
     gram = (dot(rows[0], rows[0]), dot(rows[0], rows[1]), dot(rows[0], rows[2]),
             dot(rows[1], rows[1]), dot(rows[1], rows[2]), dot(rows[2], rows[2]))
-    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(gram, params)
+    a00, a01, a02, a11, a12, a22 = gram = _task_gram(gram, rows, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
@@ -241,7 +291,8 @@ def damped_pinv(jac: jax.Array, damping: jax.Array, singular_threshold: jax.Arra
     """
     jac = _check_jac(jac)
     params = IKParams(jnp.asarray(damping), jnp.asarray(singular_threshold))
-    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(_gram(jac[0], jac[1], jac[2]), params)
+    rows = [_entries(jac[k]) for k in range(3)]
+    a00, a01, a02, a11, a12, a22 = gram = _task_gram(_gram(jac[0], jac[1], jac[2]), rows, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv = jnp.stack([jnp.stack([c00, c01, c02]), jnp.stack([c01, c11, c12]), jnp.stack([c02, c12, c22])]) / det

@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.ik import IKParams, IKResult, _fill_zero_rows, _sigma_and_lambda2, _sym3_adjugate
+from jaxhybrid.ik import IKParams, IKResult, _sigma_and_lambda2, _sym3_adjugate, _task_gram
 from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 
@@ -273,7 +273,7 @@ def _dls_lists(jac, r, v, dt, params: IKParams, like):
     w = [_sub(r[k], _dot(jac[k], vdt)) for k in range(3)]
     gram = [_dot(j0, j0), _dot(j0, j1), _dot(j0, j2), _dot(j1, j1), _dot(j1, j2), _dot(j2, j2)]
     gram = [g + like if isinstance(g, float) else g for g in gram]
-    a00, a01, a02, a11, a12, a22 = gram = _fill_zero_rows(tuple(gram), params)
+    a00, a01, a02, a11, a12, a22 = gram = _task_gram(tuple(gram), jac, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
