@@ -9,8 +9,16 @@
     jaxhybrid collect FOLDER [...]     one table (CSV + markdown) and a figure from a multirun/sweep folder
 
 Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
-:mod:`jaxhybrid.config`. This is the only module that reads configs; it builds objects and hands
-them to the library.
+:mod:`jaxhybrid.config`; a misspelt key gets the closest known one (``optimiser.c`` -> did you
+mean optimizer.c?). ``quiet=true`` hides the progress bars and the console's INFO lines (the run
+log keeps them). Compiled functions are kept in JAX's persistent cache, by default
+``~/.cache/jaxhybrid/jax`` (``compile_cache=<folder>`` or ``$JAXHYBRID_CACHE_DIR``;
+``compile_cache=off`` switches it off). An interrupted ``run`` (Ctrl-C, a kill) started again
+with the same folder (``hydra.run.dir=<folder>``) goes on from its last checkpoint; a sweep's job
+folders are named by a hash of the job's configuration, so re-running a sweep with the same
+``hydra.sweep.dir`` skips its finished jobs and resumes the others. See docs/runtime.md.
+
+This is the only module that reads configs; it builds objects and hands them to the library.
 """
 
 from __future__ import annotations
@@ -26,6 +34,11 @@ import numpy as np
 from jaxhybrid.errors import InvalidInputError, JaxHybridError
 
 log = logging.getLogger("jaxhybrid")
+#: JAX's persistent compilation cache of the command line (``compile_cache`` / ``$JAXHYBRID_CACHE_DIR``).
+DEFAULT_CACHE_DIR = "~/.cache/jaxhybrid/jax"
+CACHE_ENV = "JAXHYBRID_CACHE_DIR"
+#: Settings that change how a run is shown or cached, not its results: not in a job's folder hash.
+_NOT_HASHED = ("hydra", "quiet", "compile_cache")
 COMMANDS = ("run", "evaluate", "random-goals", "sweep", "collect")
 #: Commands implemented in other modules: name -> (hydra config name or None, "module:function").
 #: A hydra command's function is ``body(cfg: dict, out_dir: str, progress) -> dict``; a plain one
@@ -145,8 +158,7 @@ def run_command(cfg: dict, out_dir, progress=print) -> dict:
     from jaxhybrid.paper import experiment
 
     if cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher":
-        paper_keys = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures")
-        return experiment.run_experiment({k: cfg[k] for k in paper_keys}, out_dir, progress=progress)
+        return experiment.run_experiment({k: cfg[k] for k in experiment.PAPER_KEYS}, out_dir, progress=progress)
     return adapt_goals(cfg, out_dir, progress)
 
 
@@ -208,8 +220,18 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
     policy = make_policy(cfg, robot, demos)
     progress(f"[fit] {robot.name}: {demos.joints.shape[0]} demos x {demos.joints.shape[1]} samples, "
              f"tau {policy.info['tau']:.2f} s")
-    res = evaluate.leave_one_out(policy, demos, methods=tuple(cfg["evaluate"]["methods"]),
-                                 num_seeds=int(cfg["evaluate"]["num_seeds"]), seed=int(cfg["seed"]), progress=progress)
+    from jaxhybrid import progress as progress_
+
+    methods = tuple(cfg["evaluate"]["methods"])
+    with progress_.bar(1 + len(methods), "leave-one-out (fit, then methods)", unit="stage") as bar:
+        def say(line: str) -> None:  # one line per stage of leave_one_out: the folds' fit, then each method
+            progress(line)
+            bar.update(1)
+            bar.set_postfix_str(line[:60])
+
+        res = progress_.call(evaluate.leave_one_out, policy, demos, methods=methods,
+                             num_seeds=int(cfg["evaluate"]["num_seeds"]), seed=int(cfg["seed"]), progress=say,
+                             label=f"leave-one-out over {demos.joints.shape[0]} folds")
     res["total_wall_s"] = time.perf_counter() - t0
     res["config"] = cfg
     evaluate.write_results(res, out_dir, figure=bool(cfg["figures"]),
@@ -229,7 +251,71 @@ def _register():
 
     if not OmegaConf.has_resolver("uid"):
         OmegaConf.register_new_resolver("uid", lambda: uuid.uuid4().hex[:8])  # unique run folders
+    if not OmegaConf.has_resolver("cfg_hash"):
+        OmegaConf.register_new_resolver("cfg_hash", _config_hash_resolver)  # sweep job folders
     config.register()
+
+
+def _config_hash_resolver(*, _root_) -> str:
+    """``${cfg_hash:}``: a hash of the job's whole configuration (hydra's own node and display settings left out)."""
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import checkpoint
+
+    data = {}
+    for k in _root_:
+        if k in _NOT_HASHED:
+            continue
+        v = _root_[k]
+        data[k] = OmegaConf.to_container(v, resolve=True) if OmegaConf.is_config(v) else v
+    return checkpoint.config_hash(data)
+
+
+def enable_compile_cache(setting=None) -> str | None:
+    """Switch on JAX's persistent compilation cache; returns the folder, or None when switched off.
+
+    Args:
+        setting: the ``compile_cache`` config value: a folder, ``off``/``false``/``none`` (no cache),
+            or None/empty for ``$JAXHYBRID_CACHE_DIR``, else :data:`DEFAULT_CACHE_DIR`.
+    """
+    import jax
+
+    value = setting if setting not in (None, "") else os.environ.get(CACHE_ENV) or DEFAULT_CACHE_DIR
+    if str(value).strip().lower() in ("off", "false", "none", "no", "0"):
+        return None
+    folder = Path(os.path.expanduser(str(value)))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        log.warning("compile cache %s is not usable (%s); compiling without it", folder, exc)
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # small ones too: many per run
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return str(folder)
+
+
+def _interrupted(out_dir: str, t_start: float) -> None:
+    """Ctrl-C: say where the run stopped and leave at once (the compiled call in flight is abandoned)."""
+    import time
+
+    from jaxhybrid.demo_files import atomic_write
+
+    ck = Path(out_dir, "checkpoint.npz")
+    where = f"the last complete checkpoint is {ck}" if ck.exists() else "no checkpoint was written yet"
+    msg = (f"interrupted (Ctrl-C) after {time.perf_counter() - t_start:.1f} s; {where}. Run the same command with "
+           f"hydra.run.dir={out_dir} to go on from there.")
+    try:
+        with atomic_write(Path(out_dir, "interrupted.txt")) as tmp:
+            tmp.write_text(msg + "\n")
+    except OSError:
+        pass
+    log.warning("%s", msg)
+    print(f"\n{msg}", file=sys.stderr)
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
 
 
 def _app(config_name: str, body):
@@ -239,15 +325,32 @@ def _app(config_name: str, body):
 
     @hydra.main(config_path="configs", config_name=config_name, version_base="1.3")
     def main(cfg):
+        import time
+
         from hydra.types import RunMode
 
+        from jaxhybrid import progress as progress_
+
+        t_start = time.perf_counter()
         logging.getLogger("jax").setLevel(logging.WARNING)
         logging.captureWarnings(True)  # DataWarning & co. land in the run log too
         hc = HydraConfig.get()
         out_dir = hc.runtime.output_dir
         multirun = hc.mode == RunMode.MULTIRUN
+        quiet = bool(cfg.get("quiet", False))
+        progress_.quiet_console(quiet)
+        progress_.configure(enabled=not quiet)
         try:
+            if multirun and Path(out_dir, "metrics.json").exists():
+                log.info("skipping finished job %s (metrics.json exists; same configuration hash)", out_dir)
+                return
+            cache = enable_compile_cache(cfg.get("compile_cache"))
+            log.info("jaxhybrid %s into %s; compile cache %s", config_name, out_dir, cache or "off")
+            log.info("settings:\n%s", OmegaConf.to_yaml(cfg, resolve=True))
             body(OmegaConf.to_container(cfg, resolve=True), out_dir, progress=log.info)
+            log.info("done in %.1f s", time.perf_counter() - t_start)
+        except KeyboardInterrupt:
+            _interrupted(out_dir, t_start)
         except JaxHybridError as exc:  # a clear message, no traceback; the job folder keeps it
             Path(out_dir, "error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
             log.error("%s", exc)
@@ -266,7 +369,11 @@ def _app(config_name: str, body):
 
 
 def _refuse_finished_run_dir(overrides) -> None:
-    """A run pointed at a finished run's folder would rewrite its ``.hydra/`` next to the old results."""
+    """A run pointed at a finished run's folder would rewrite its ``.hydra/`` next to the old results.
+
+    An unfinished run's folder (a ``checkpoint.npz``, no ``metrics.json``) is accepted: the run goes
+    on from the checkpoint, and a checkpoint of another configuration is refused there.
+    """
     for o in overrides:
         if o.startswith("hydra.run.dir="):
             folder = Path(o.split("=", 1)[1])
@@ -274,6 +381,58 @@ def _refuse_finished_run_dir(overrides) -> None:
                 print(f"error: hydra.run.dir={folder} holds a finished run (metrics.json); choose another folder",
                       file=sys.stderr)
                 raise SystemExit(2)
+
+
+def schema_keys() -> tuple[set, set]:
+    """``(keys, open_prefixes)`` of the run schema: every dotted setting name, and the dict-valued ones
+    (``demos.keys``) that take any sub-key."""
+    import dataclasses
+    import typing
+
+    from jaxhybrid import config
+
+    keys, open_ = set(), set()
+
+    def walk(cls, prefix):
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            name = f"{prefix}{f.name}"
+            keys.add(name)
+            tp = hints[f.name]
+            if dataclasses.is_dataclass(tp):
+                walk(tp, name + ".")
+            elif typing.get_origin(tp) in (dict, typing.Dict) or tp is typing.Any:
+                open_.add(name)
+
+    walk(config.RunConfig, "")
+    return keys, open_
+
+
+def check_override_keys(overrides) -> None:
+    """Refuse an override of an unknown setting, with the closest known names (difflib).
+
+    Hydra's own settings (``hydra.*``), config-group paths (``hydra/launcher=...``) and command
+    line flags are left to hydra.
+
+    Raises:
+        InvalidInputError: naming the unknown key, e.g. ``optimiser.c: unknown setting; did you mean optimizer.c?``.
+    """
+    import difflib
+
+    keys, open_ = schema_keys()
+    for o in overrides:
+        if o.startswith("-") or "=" not in o:
+            continue
+        key = o.split("=", 1)[0].lstrip("+~").strip()
+        if not key or key.startswith("hydra") or "/" in key or "@" in key:
+            continue
+        if key in keys or any(key.startswith(p + ".") for p in open_):
+            continue
+        close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.6)
+        if not close:
+            close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.4)
+        hint = f"; did you mean {' or '.join(close)}?" if close else ""
+        raise InvalidInputError(key, f"unknown setting (override {o!r}){hint}")
 
 
 def main(argv=None) -> None:
@@ -302,6 +461,12 @@ def main(argv=None) -> None:
             raise SystemExit(fn(rest) or 0)
         bodies[command] = (config_name, fn)
     config_name, body = bodies[command]
+    if config_name in ("run", "evaluate", "random_goals"):  # the run schema's commands
+        try:
+            check_override_keys(rest)
+        except InvalidInputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
     _refuse_finished_run_dir(rest)
     sys.argv = [f"jaxhybrid {command}"] + rest
     _app(config_name, body)()

@@ -138,6 +138,8 @@ class RunConfig:
     figures: bool = True
     num_goals: int = 100  # random-goals only
     goal_seed: int = 0  # random-goals only
+    quiet: bool = False  # no progress bars, and only warnings on the console (the run log keeps everything)
+    compile_cache: Optional[str] = None  # JAX's compilation cache: a folder, "off", or null ($JAXHYBRID_CACHE_DIR, else ~/.cache/jaxhybrid/jax)
 
 
 def defaults() -> dict:

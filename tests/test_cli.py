@@ -109,3 +109,71 @@ def test_interrupted_json_write_leaves_no_temp_file(tmp_path):
         write_json_atomic(tmp_path / "metrics.json", {"x": Boom()})
     assert (tmp_path / "metrics.json").read_text() == '{"old": 1}'
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_key_typo_gets_the_closest_key():
+    from jaxhybrid import cli
+    from jaxhybrid.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=r"optimiser\.c.*did you mean optimizer\.c\b"):
+        cli.check_override_keys(["optimiser.c=3"])
+    with pytest.raises(InvalidInputError, match=r"did you mean robot\.name"):
+        cli.check_override_keys(["+robot.nmae=x"])
+    # known keys, dict-valued settings, hydra's own settings and flags pass
+    cli.check_override_keys(["-m", "optimizer.c=1,3", "demos.keys.time=t", "hydra.run.dir=x", "hydra/launcher=basic",
+                             "task=striking", "quiet=true", "compile_cache=off", "seed=0"])
+
+
+def test_key_typo_on_the_command_line(files):
+    d, _ = files
+    res = _jaxhybrid(["run", "optimiser.c=3"], cwd=d, timeout=120)
+    assert res.returncode == 2 and "did you mean optimizer.c?" in res.stderr
+
+
+def test_sweep_job_folder_is_a_hash_of_the_job_config():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import checkpoint, cli
+
+    cli._register()
+
+    def subdir(overrides):
+        with initialize_config_dir(config_dir=str(REPO / "jaxhybrid" / "configs"), version_base="1.3"):
+            cfg = compose("run", overrides=overrides, return_hydra_config=True)
+        name = cfg.hydra.sweep.subdir
+        job = OmegaConf.to_container(cfg, resolve=False)
+        job.pop("hydra")
+        for k in ("quiet", "compile_cache"):
+            job.pop(k)
+        return name, checkpoint.config_hash(OmegaConf.to_container(OmegaConf.create(job), resolve=True))
+
+    a, a_ref = subdir(["seed=0"])
+    b, _ = subdir(["seed=0", "quiet=true", "compile_cache=off"])  # display/cache settings: same folder
+    c, _ = subdir(["seed=1"])
+    d, _ = subdir(["optimizer.c=10"])
+    assert a == a_ref == b and len({a, c, d}) == 3 and len(a) == 16
+
+
+def test_compile_cache_setting(tmp_path, monkeypatch):
+    import jax
+
+    from jaxhybrid import cli
+
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
+             "jax_persistent_cache_min_entry_size_bytes")
+    saved = {n: getattr(jax.config, n) for n in names}
+    monkeypatch.setenv("HOME", str(tmp_path))  # the default folder lands here, not in the real home
+    try:
+        assert cli.enable_compile_cache("off") is None and cli.enable_compile_cache("false") is None
+        monkeypatch.setenv(cli.CACHE_ENV, str(tmp_path / "env"))
+        assert cli.enable_compile_cache(None) == str(tmp_path / "env") == jax.config.jax_compilation_cache_dir
+        assert cli.enable_compile_cache(str(tmp_path / "key")) == str(tmp_path / "key")  # the key wins
+        assert (tmp_path / "key").is_dir()
+        monkeypatch.setenv(cli.CACHE_ENV, "off")
+        assert cli.enable_compile_cache(None) is None
+        monkeypatch.delenv(cli.CACHE_ENV)
+        assert cli.enable_compile_cache(None) == str(tmp_path / ".cache" / "jaxhybrid" / "jax")
+    finally:
+        for n, v in saved.items():
+            jax.config.update(n, v)

@@ -18,7 +18,7 @@ hydra:
     dir: outputs/evaluate/${demos.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
   sweep:
     dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
-    subdir: ${hydra.job.num}
+    subdir: ${cfg_hash:}   # a hash of the job's configuration: a re-run with the same sweep.dir skips finished jobs
   job:
     name: evaluate   # the log file: <run folder>/evaluate.log
     chdir: false

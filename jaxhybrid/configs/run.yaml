@@ -17,7 +17,7 @@ hydra:
     dir: outputs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
-    subdir: ${hydra.job.num}
+    subdir: ${cfg_hash:}   # a hash of the job's configuration: a re-run with the same sweep.dir skips finished jobs
   job:
     name: run   # the log file: <run folder>/run.log
     chdir: false

@@ -9,10 +9,12 @@ variant and CMA-ES, and writes figures and ``metrics.json`` (atomically) into ``
 from __future__ import annotations
 
 import json
+import logging
 import platform
 import time
 from importlib import metadata
 from pathlib import Path
+from functools import partial
 from types import SimpleNamespace
 from typing import Callable
 
@@ -21,20 +23,25 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxhybrid import hybrid, nullspace as ns
+from jaxhybrid import checkpoint, hybrid, nullspace as ns, progress as progress_
 from jaxhybrid.paper import plots
 from jaxhybrid.config import defaults
 from jaxhybrid.demo_files import atomic_write
 from jaxhybrid.demos import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig
-from jaxhybrid.gradient import run_gradient
+from jaxhybrid.gradient import GradientTrace, run_gradient
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.search import SearchConfig, SearchTrace, make_search_params, run_search
 from jaxhybrid.paper.teacher import coman_teacher
 
 #: The schema's defaults (:class:`jaxhybrid.config.RunConfig`): the paper's hand-shake on COMAN.
 DEFAULTS = defaults()
+#: The settings the paper's experiment reads (the command line hands it only these).
+PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures")
+#: The run folder's checkpoint (see :mod:`jaxhybrid.checkpoint`).
+CHECKPOINT = "checkpoint.npz"
+_log = logging.getLogger("jaxhybrid.experiment")
 
 
 def merge(base: dict, override: dict | None, _path: str = "config") -> dict:
@@ -85,13 +92,12 @@ def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> C
     return search
 
 
-def _timed(fn, *args):
-    """(compile seconds, run seconds, result) of jit-compiled ``fn``."""
-    t0 = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
+def _timed(fn, *args, label: str = "function"):
+    """(compile seconds, run seconds, result, compiled) of jit-compiled ``fn`` (both in a worker thread)."""
+    compiled, c = progress_.compile_call(fn, *args, label=label)
     t1 = time.perf_counter()
-    out = jax.block_until_ready(compiled(*args))
-    return t1 - t0, time.perf_counter() - t1, out, compiled
+    out = progress_.call(compiled, *args)
+    return c, time.perf_counter() - t1, out, compiled
 
 
 def _stats(x) -> dict:
@@ -132,11 +138,19 @@ class Stage(SimpleNamespace):
     """The record handed from one stage of the experiment to the next (prepare, optimise, evaluate, write)."""
 
 
-def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = print) -> Stage:
-    """Stage 1: validate every setting, build the robot, the teacher's demos, the model and the problems."""
+def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = _log.info, resume: bool = True) -> Stage:
+    """Stage 1: validate every setting, build the robot, the teacher's demos, the model and the problems.
+
+    With ``resume`` (default) a ``checkpoint.npz`` in ``out_dir`` is loaded (and refused with
+    :class:`~jaxhybrid.checkpoint.CheckpointError` if it belongs to another configuration or is
+    damaged) before any expensive work; :func:`optimise` goes on from it.
+    """
     cfg = merge(DEFAULTS, cfg)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    cfg_hash = config_hash(cfg)
+    checkpoint_path = out / CHECKPOINT
+    resume = checkpoint.load(checkpoint_path, cfg_hash) if resume else None
     t_start = time.perf_counter()
     goals = jnp.asarray(hybrid.check_goals(cfg["task"]["goals"], "task.goals").reshape(-1, 3), jnp.float32)
     opt = cfg["optimizer"]
@@ -151,7 +165,8 @@ def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = print) 
     sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
     hybrid.make_hybrid_params(gamma=cfg["cost"]["gamma"], d_floor=float(cfg["cost"]["d_floor"]))
     progress(f"[setup] task={cfg['task']['name']}  goals={np.asarray(goals).tolist()}  device={jax.devices()[0]}")
-    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg, robot)
+    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = progress_.call(
+        setup, cfg, robot, label="fitting the model (EM; compiles on a cold cache)")
     num_runs, num_goals = int(opt["num_runs"]), goals.shape[0]
     progress(f"[setup] demos {demos.joints.shape}, GMM log-lik cart {float(em_info[0].log_likelihood):.2f} "
              f"joint {float(em_info[1].log_likelihood):.2f}  ({time.perf_counter() - t_start:.1f} s)")
@@ -159,59 +174,50 @@ def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = print) 
     truths = [teacher.demonstrate(np.asarray(g)) for g in np.asarray(goals)]
     truth_q = np.stack([tr[2] for tr in truths])
     truth_x = np.stack([tr[1] for tr in truths])
-    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
+    problems = progress_.call(_make_problems, model, goals, hconfig)
 
     return Stage(**{k: v for k, v in locals().items() if k in _PREPARED})
 
 
-_PREPARED = {'cfg', 'out', 't_start', 'goals', 'opt', 'sconfig', 'num_updates', 'robot', 'nspace', 'sparams', 'kin', 'teacher', 'demos', 'demo_goals', 'model', 'em_info', 'params', 'hconfig', 'num_runs', 'num_goals', 'truths', 'truth_q', 'truth_x', 'problems'}
+@partial(jax.jit, static_argnums=2)
+def _make_problems(model, goals, hconfig):
+    return jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
 
 
-def optimise(st: Stage, progress: Callable[[str], None] = print) -> Stage:
-    """Stage 2: the theta = 0 baseline, the eq.-15 search (goals x runs, one call per chunk), Adam and CMA-ES."""
-    cfg, goals, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.goals, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
-    # ---- baseline (theta = 0)
-    base_fn = jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig))
-    cbase, tbase, base, _ = _timed(base_fn, problems)
-    progress(f"[baseline] goal errors {np.round(np.asarray(base.goal_error) * 1e3, 3).tolist()} mm")
+_PREPARED = {'cfg_hash', 'checkpoint_path', 'resume', 'cfg', 'out', 't_start', 'goals', 'opt', 'sconfig', 'num_updates', 'robot', 'nspace', 'sparams', 'kin', 'teacher', 'demos', 'demo_goals', 'model', 'em_info', 'params', 'hconfig', 'num_runs', 'num_goals', 'truths', 'truth_q', 'truth_x', 'problems'}
 
-    # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
+
+def config_hash(cfg: dict | None) -> str:
+    """The hash a checkpoint of this experiment carries: the paper settings that change its results.
+
+    ``figures`` (and settings outside :data:`PAPER_KEYS`) do not enter it, so a run resumed with
+    figures switched on or off still finds its checkpoint.
+    """
+    full = merge(DEFAULTS, cfg)
+    return checkpoint.config_hash({k: full[k] for k in PAPER_KEYS if k != "figures"})
+
+
+def stage_functions(st: Stage) -> dict:
+    """Every function :func:`optimise` compiles, with arguments of the shapes it is compiled for.
+
+    Returns:
+        name -> ``(fn, args)`` for ``baseline``, ``search`` (one chunk of updates, goals x runs),
+        ``gradient`` and ``cmaes`` (when enabled) and ``evaluation`` (every scored or drawn
+        rollout in one call). ``experiments/benchmarks/bench_compile.py`` compiles these.
+    """
+    cfg, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
+    out = {"baseline": (jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig)), (problems,))}
     theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
-
     one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
 
-    def search_chunk(keys, thetas):
+    def search_chunk(keys, thetas, problems):
         return jax.vmap(jax.vmap(one, in_axes=(0, 0, None)), in_axes=(0, 0, 0))(keys, thetas, problems)
 
     key = jax.random.key(int(cfg["seed"]))
-    keys = jax.random.split(key, num_updates // sconfig.num_updates * num_goals * num_runs).reshape(
-        num_updates // sconfig.num_updates, num_goals, num_runs)
-    t0 = time.perf_counter()
-    compiled = jax.jit(search_chunk).lower(keys[0], theta0).compile()
-    c_search = time.perf_counter() - t0
-    theta, traces = theta0, []
-    t0 = time.perf_counter()
-    for i in range(keys.shape[0]):
-        theta, tr = compiled(keys[i], theta)
-        jax.block_until_ready(theta)
-        traces.append(jax.device_get(tr))
-        progress(f"[search] update {(i + 1) * sconfig.num_updates}/{num_updates}: mean cost per goal "
-                 f"{np.round(np.asarray(tr.cost[..., -1]).mean(-1), 2).tolist()}  ({time.perf_counter() - t0:.1f} s)")
-    w_search = time.perf_counter() - t0
-    cost_curve = np.concatenate([np.asarray(t.cost) for t in traces], axis=-1)  # (G, R, U)
-    theta_hist = np.concatenate([np.asarray(t.theta) for t in traces], axis=-2)  # (G, R, U, P)
-
-    def rollout_fn(problem, th):
-        return hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig)
-
-    eval_runs = jax.jit(jax.vmap(jax.vmap(rollout_fn, in_axes=(None, 0)), in_axes=(0, 0)))  # goals x runs
-    eval_goals = jax.jit(jax.vmap(rollout_fn))  # one theta per goal
-    final = eval_runs(problems, theta)
-    initial = eval_runs(problems, theta0)
-
-    # ---- gradient variant (Adam through the IK pass) and CMA-ES, one run per goal and seed
+    num_chunks = num_updates // sconfig.num_updates
+    keys = jax.random.split(key, num_chunks * num_goals * num_runs).reshape(num_chunks, num_goals, num_runs)
+    out["search"] = (search_chunk, (keys[0], theta0, problems))
     g_cfg, e_cfg = cfg["gradient"], cfg["cmaes"]
-    grad_res = cma_res = None
     if g_cfg["enabled"]:
         steps = int(g_cfg["num_steps"])
 
@@ -221,10 +227,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = print) -> Stage:
                 return run_gradient(fn, jnp.zeros(nspace.num_params), optax.adam(float(g_cfg["learning_rate"])), steps)
             return jax.vmap(one)(problems)
 
-        c_grad, w_grad, (g_theta, g_trace), _ = _timed(grad_all, problems)
-        grad_final = eval_goals(problems, g_theta)
-        grad_res = (c_grad, w_grad, g_trace, grad_final)
-        progress(f"[gradient] final cost {np.round(np.asarray(grad_final.cost.total), 2).tolist()}  ({w_grad:.1f} s)")
+        out["gradient"] = (grad_all, (problems,))
     if e_cfg["enabled"]:
         from jaxhybrid.cmaes import run_cmaes
 
@@ -235,15 +238,149 @@ def optimise(st: Stage, progress: Callable[[str], None] = print) -> Stage:
                                  population_size=int(e_cfg["population"]), num_generations=num_updates)
             return jax.vmap(one)(keys, problems)
 
-        c_cma, w_cma, (e_theta, e_trace), _ = _timed(cma_all, jax.random.split(jax.random.fold_in(key, 1), num_goals), problems)
-        cma_final = eval_goals(problems, e_theta)
-        cma_res = (c_cma, w_cma, e_trace, cma_final)
-        progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({w_cma:.1f} s)")
+        out["cmaes"] = (cma_all, (jax.random.split(jax.random.fold_in(key, 1), num_goals), problems))
 
+    def rollout_fn(problem, th):
+        return hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig)
+
+    # per goal: the R search runs, theta = 0, the gradient's and CMA-ES's theta, 6 of run 0's history
+    batch = jnp.zeros((num_goals, num_runs + 3 + len(evolution_updates(num_updates)), nspace.num_params), jnp.float32)
+    out["evaluation"] = (jax.vmap(jax.vmap(rollout_fn, in_axes=(None, 0)), in_axes=(0, 0)), (problems, batch))
+    return out
+
+
+def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
+    """Stage 2: the theta = 0 baseline, the eq.-15 search (goals x runs, one call per chunk), Adam and CMA-ES.
+
+    After every chunk of search updates and after the gradient and CMA-ES stages, ``checkpoint.npz``
+    in the run folder is rewritten (atomically) with theta, the trace so far, the chunk index and
+    the finished stages. A run started again on the same folder with the same configuration goes
+    on from there (bitwise the same result on CPU). Every compiled call runs in a worker thread
+    (:func:`jaxhybrid.progress.call`), so Ctrl-C stops the run at once; the last checkpoint stays.
+    """
+    cfg, goals, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.goals, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
+    ck_arrays = dict(st.resume.arrays) if st.resume is not None else {}
+    ck_stages = {k: dict(v) for k, v in st.resume.stages.items()} if st.resume is not None else {}
+
+    def save_checkpoint():
+        checkpoint.save(st.checkpoint_path, st.cfg_hash, ck_arrays, ck_stages, config=cfg)
+
+    fns = stage_functions(st)
+    # ---- baseline (theta = 0): deterministic and quick, recomputed on a resume
+    cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline")
+    progress(f"[baseline] goal errors {np.round(np.asarray(base.goal_error) * 1e3, 3).tolist()} mm")
+
+    # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
+    theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
+    search_chunk = fns["search"][0]
+    key = jax.random.key(int(cfg["seed"]))
+    num_chunks = num_updates // sconfig.num_updates
+    keys = jax.random.split(key, num_chunks * num_goals * num_runs).reshape(num_chunks, num_goals, num_runs)
+    rec = ck_stages.get("search", {})
+    start = int(rec.get("chunk", 0))
+    theta, done_trace = theta0, None
+    if start:
+        if not np.array_equal(ck_arrays.get("search/key"), np.asarray(jax.random.key_data(key))):
+            raise checkpoint.CheckpointError(f"checkpoint {st.checkpoint_path}: its PRNG key is not this run's; "
+                                             "refusing to resume from it")
+        theta = jnp.asarray(ck_arrays["search/theta"])
+        done_trace = checkpoint.get_tree(ck_arrays, "search/trace", SearchTrace)
+        progress(f"[resume] search from update {start * sconfig.num_updates}/{num_updates} ({st.checkpoint_path})")
+    c_search, w_search = float(rec.get("compile_s", 0.0)), float(rec.get("wall_s", 0.0))
+    if start < num_chunks:
+        compiled, c_search = progress_.compile_call(search_chunk, keys[0], theta0, problems, label="search")
+        progress(f"[search] compiled in {c_search:.1f} s: {num_goals} goals x {num_runs} runs x "
+                 f"{sconfig.num_rollouts + 1} rollouts x {sconfig.num_updates} updates per call")
+        t0 = time.perf_counter()
+        with progress_.bar(num_updates, "search", unit="update") as bar:
+            bar.update(start * sconfig.num_updates)
+            for i in range(start, num_chunks):
+                theta, tr = progress_.call(compiled, keys[i], theta, problems)
+                tr = jax.device_get(tr)
+                done_trace = tr if done_trace is None else jax.tree.map(
+                    lambda a, b: np.concatenate([a, b], axis=2), done_trace, tr)
+                ck_arrays["search/theta"] = np.asarray(theta)
+                ck_arrays["search/key"] = np.asarray(jax.random.key_data(key))
+                checkpoint.put_tree(ck_arrays, "search/trace", done_trace)
+                ck_stages["search"] = {"chunk": i + 1, "num_chunks": num_chunks, "done": i + 1 == num_chunks,
+                                       "compile_s": c_search, "wall_s": w_search + time.perf_counter() - t0}
+                save_checkpoint()
+                bar.update(sconfig.num_updates)
+                costs = np.round(np.asarray(tr.cost[..., -1]).mean(-1), 2).tolist()
+                bar.set_postfix_str(f"cost {costs}")
+                progress(f"[search] update {(i + 1) * sconfig.num_updates}/{num_updates}: mean cost per goal "
+                         f"{costs}  ({time.perf_counter() - t0:.1f} s)")
+        w_search += time.perf_counter() - t0
+    cost_curve = np.asarray(done_trace.cost)  # (G, R, U)
+    theta_hist = np.asarray(done_trace.theta)  # (G, R, U, P)
+    theta = jnp.asarray(theta)
+
+    # ---- gradient variant (Adam through the IK pass) and CMA-ES, one run per goal and seed
+    grad_run = cma_run = None
+    if "gradient" in fns:
+        grad_run = _stage(ck_arrays, ck_stages, "gradient", GradientTrace, save_checkpoint, progress,
+                          lambda: _timed(fns["gradient"][0], *fns["gradient"][1], label="gradient"))
+    if "cmaes" in fns:
+        from jaxhybrid.cmaes import CMAESTrace
+
+        cma_run = _stage(ck_arrays, ck_stages, "cmaes", CMAESTrace, save_checkpoint, progress,
+                         lambda: _timed(fns["cmaes"][0], *fns["cmaes"][1], label="CMA-ES"))
+
+    # ---- every rollout that is scored or drawn, in one compiled call: per goal the R search runs,
+    # theta = 0, the gradient's and CMA-ES's theta, and 6 thetas of run 0's history (Fig. 4)
+    eval_runs = jax.jit(fns["evaluation"][0])  # goals x thetas
+    eval_goals = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))
+    pick = evolution_updates(num_updates)
+    zeros = jnp.zeros((num_goals, 1, nspace.num_params), jnp.float32)
+    extra = [zeros]
+    for run in (grad_run, cma_run):
+        extra.append(jnp.asarray(run[0])[:, None] if run is not None else zeros)
+    batch = jnp.concatenate([theta, *extra, jnp.asarray(theta_hist[:, 0, pick])], axis=1)
+    t0 = time.perf_counter()
+    compiled_eval, c_eval = progress_.compile_call(fns["evaluation"][0], problems, batch, label="evaluation")
+    allres = progress_.call(compiled_eval, problems, batch)
+    w_eval = time.perf_counter() - t0 - c_eval
+    part = lambda lo, hi: jax.tree.map(lambda a: a[:, lo:hi], allres)  # noqa: E731
+    final = part(0, num_runs)
+    initial = jax.tree.map(lambda a: jnp.broadcast_to(a[:, num_runs:num_runs + 1], a[:, :num_runs].shape), allres)
+    evolution = part(num_runs + 3, batch.shape[1])
+    grad_res = cma_res = None
+    if grad_run is not None:
+        grad_final = jax.tree.map(lambda a: a[:, num_runs + 1], allres)
+        grad_res = (grad_run[2], grad_run[3], grad_run[1], grad_final)
+        progress(f"[gradient] final cost {np.round(np.asarray(grad_final.cost.total), 2).tolist()}  ({grad_run[3]:.1f} s)")
+    if cma_run is not None:
+        cma_final = jax.tree.map(lambda a: a[:, num_runs + 2], allres)
+        cma_res = (cma_run[2], cma_run[3], cma_run[1], cma_final)
+        progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({cma_run[3]:.1f} s)")
     return Stage(**{**vars(st), **{k: v for k, v in locals().items() if k in _OPTIMISED}})
 
 
-_OPTIMISED = {'cbase', 'tbase', 'base', 'theta0', 'key', 'c_search', 'w_search', 'theta', 'cost_curve', 'theta_hist', 'eval_runs', 'eval_goals', 'final', 'initial', 'grad_res', 'cma_res'}
+_OPTIMISED = {'cbase', 'tbase', 'base', 'theta0', 'key', 'c_search', 'w_search', 'theta', 'cost_curve', 'theta_hist', 'eval_runs', 'eval_goals', 'final', 'initial', 'grad_res', 'cma_res', 'evolution', 'c_eval', 'w_eval'}
+
+
+def evolution_updates(num_updates: int) -> np.ndarray:
+    """The 6 updates whose mean theta Fig. 4 draws (first to last, evenly spaced)."""
+    return np.linspace(0, num_updates - 1, 6).astype(int)
+
+
+def _stage(arrays: dict, stages: dict, name: str, trace_cls, save_fn, progress, run_fn):
+    """A finished stage from the checkpoint, else ``run_fn()`` and a checkpoint after it.
+
+    Returns:
+        ``(theta, trace, compile_s, wall_s)``.
+    """
+    rec = stages.get(name, {})
+    if rec.get("done"):
+        progress(f"[resume] {name}: finished before, loaded from the checkpoint")
+        return (jnp.asarray(arrays[f"{name}/theta"]), checkpoint.get_tree(arrays, f"{name}/trace", trace_cls),
+                float(rec["compile_s"]), float(rec["wall_s"]))
+    c, w, (th, trace), _ = run_fn()
+    arrays[f"{name}/theta"] = np.asarray(th)
+    checkpoint.put_tree(arrays, f"{name}/trace", jax.device_get(trace))
+    stages[name] = {"done": True, "compile_s": c, "wall_s": w}
+    save_fn()
+    return th, trace, c, w
 
 
 def evaluate(st: Stage) -> dict:
@@ -255,6 +392,8 @@ def evaluate(st: Stage) -> dict:
                    "rollouts": num_goals * num_runs * (sconfig.num_rollouts + 1) * num_updates},
         "baseline": {"compile_s": cbase, "wall_s": tbase},
     }
+    if hasattr(st, "c_eval"):
+        metrics["timing"]["evaluation"] = {"compile_s": st.c_eval, "wall_s": st.w_eval}
     if grad_res:
         metrics["timing"]["gradient"] = {"compile_s": grad_res[0], "wall_s": grad_res[1]}
     if cma_res:
@@ -299,40 +438,48 @@ def evaluate(st: Stage) -> dict:
     return metrics
 
 
-def write(st: Stage, metrics: dict, progress: Callable[[str], None] = print) -> dict:
+def write(st: Stage, metrics: dict, progress: Callable[[str], None] = _log.info) -> dict:
     """Stage 4: ``metrics.json`` (atomically) and the figures into the run folder."""
     cfg, out, t_start, sconfig, robot, nspace, kin, demos, model, params, hconfig, truth_q, truth_x, problems, base, cost_curve, theta_hist, final, grad_res, cma_res = st.cfg, st.out, st.t_start, st.sconfig, st.robot, st.nspace, st.kin, st.demos, st.model, st.params, st.hconfig, st.truth_q, st.truth_x, st.problems, st.base, st.cost_curve, st.theta_hist, st.final, st.grad_res, st.cma_res
-    metrics["total_wall_s"] = time.perf_counter() - t_start
-    write_json_atomic(out / "metrics.json", metrics)
-    progress(f"[metrics] written {out / 'metrics.json'}")
-
     if cfg["figures"]:
+        t0 = time.perf_counter()
         _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q, truth_x, cost_curve,
-                 theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res)
-        progress(f"[figures] written into {out}")
+                 theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res, evolution=getattr(st, "evolution", None))
+        metrics["timing"]["figures"] = {"wall_s": time.perf_counter() - t0}
+        progress(f"[figures] written into {out} ({time.perf_counter() - t0:.1f} s)")
+    # metrics.json last: its presence marks the run folder as finished
     metrics["total_wall_s"] = time.perf_counter() - t_start
     write_json_atomic(out / "metrics.json", metrics)
+    progress(f"[metrics] written {out / 'metrics.json'} (total {metrics['total_wall_s']:.1f} s)")
     return metrics
 
 
-def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = print) -> dict:
-    """Run the configured experiment (prepare, optimise, evaluate, write) into ``out_dir``."""
-    st = prepare(cfg, out_dir, progress)
+def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = _log.info,
+                   resume: bool = True) -> dict:
+    """Run the configured experiment (prepare, optimise, evaluate, write) into ``out_dir``.
+
+    ``resume``: go on from ``out_dir/checkpoint.npz`` when it holds this configuration's
+    unfinished run (see :func:`optimise`); a checkpoint of another configuration is refused.
+    """
+    st = prepare(cfg, out_dir, progress, resume=resume)
     st = optimise(st, progress)
     return write(st, evaluate(st), progress)
 
 
 def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q, truth_x, cost_curve,
-             theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res):
+             theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res, evolution=None):
     time_axis = np.asarray(demos.time[0])
     names = list(robot.joint_names)
     joint_idx = tuple(names.index(n) for n in ("WaistYaw", "RShLat", "RElbj") if n in names) or (0, 1, 2)
     num_updates = cost_curve.shape[-1]
-    pick = np.linspace(0, num_updates - 1, 6).astype(int)
-    evo_fn = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig), in_axes=(None, 0)))
+    pick = evolution_updates(num_updates)
+    if evolution is None:  # computed by optimise() in the same compiled call as the scores
+        evo_fn = jax.jit(jax.vmap(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig),
+                                           in_axes=(None, 0))))
+        evolution = evo_fn(problems, jnp.asarray(theta_hist[:, 0, pick]))
     for g in range(truth_q.shape[0]):
         prob = jax.tree.map(lambda a: a[g], problems)
-        evo = evo_fn(prob, jnp.asarray(theta_hist[g, 0, pick]))
+        evo = jax.tree.map(lambda a: a[g], evolution)
         plots.trajectories_figure(
             out / f"fig4_trajectories_goal{g}.png", time_axis, np.asarray(demos.cartesian), np.asarray(demos.joints),
             np.asarray(final.ee[g, 0]), np.asarray(final.q[g, 0]), np.asarray(base.ee[g]), np.asarray(base.q[g]),
@@ -381,7 +528,7 @@ def sample_reachable_goals(teacher, num: int, seed: int = 0, low=(0.12, -0.30, 0
 
 
 def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int = 0,
-                     progress: Callable[[str], None] = print) -> dict:
+                     progress: Callable[[str], None] = _log.info) -> dict:
     """Hybrid (one run per goal) vs the theta = 0 baseline on ``num_goals`` random reachable goals.
 
     All goals are optimised together: one compiled call per chunk of updates. Writes
@@ -409,13 +556,12 @@ def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int 
 
     theta = jnp.zeros((num_goals, nspace.num_params), jnp.float32)
     t0 = time.perf_counter()
-    compiled = jax.jit(chunk).lower(jax.random.split(jax.random.key(seed), num_goals), theta).compile()
-    compile_s = time.perf_counter() - t0
+    compiled, compile_s = progress_.compile_call(chunk, jax.random.split(jax.random.key(seed), num_goals), theta,
+                                                 label="search")
     t0 = time.perf_counter()
     for i in range(num_updates // sconfig.num_updates):
         keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), num_goals)
-        theta, tr = compiled(keys, theta)
-        jax.block_until_ready(theta)
+        theta, tr = progress_.call(compiled, keys, theta)
         progress(f"[random goals] update {(i + 1) * sconfig.num_updates}/{num_updates}  ({time.perf_counter() - t0:.1f} s)")
     wall = time.perf_counter() - t0
     evaluate = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))
