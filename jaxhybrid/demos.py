@@ -83,7 +83,7 @@ from typing import Any, Dict, NamedTuple, Optional, Tuple
 import numpy as np
 
 from jaxhybrid import demo_files as _files
-from jaxhybrid._validate import as_finite_array
+from jaxhybrid._validate import as_finite_array, in_range, scalar
 from jaxhybrid.demo_files import atomic_write, natural_key, resolve_path, save_hdf5
 from jaxhybrid.errors import InvalidInputError
 
@@ -404,6 +404,49 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, 
 
 # ---------------------------------------------------------------------------------------------
 # npz and CSV (kept API)
+
+
+DUPLICATE_RTOL = 1e-3
+"""Default relative tolerance of :func:`find_duplicate_demos` (a fraction of the data's extent)."""
+
+
+def find_duplicate_demos(demos: Demonstrations, rtol: float = DUPLICATE_RTOL) -> list[tuple[int, int, float]]:
+    """Pairs of demonstrations that are identical or near-identical in both spaces.
+
+    Demos i < j are near-identical when, in the Cartesian and in the joint space alike, no sample
+    differs by more than ``rtol`` times the extent of that space over the whole set (the largest
+    peak-to-peak range of a coordinate; 1 if the set does not move at all). ``rtol = 0`` finds
+    exact copies only. A duplicated demo adds no information but counts twice in the GMM fits.
+
+    Args:
+        demos: :class:`Demonstrations` (M, N) in both spaces.
+        rtol: relative tolerance (>= 0).
+
+    Returns:
+        ``[(i, j, d), ...]``, ``d`` the larger of the two relative distances (0 for exact copies).
+
+    Examples:
+        >>> import numpy as np
+        >>> t = np.linspace(0.0, 1.0, 5)
+        >>> x = [np.outer(t, [1.0, 0.0, 0.0]) * s for s in (1.0, 1.0, 2.0)]
+        >>> q = [np.outer(t, [0.5, 0.2]) * s for s in (1.0, 1.0, 2.0)]
+        >>> find_duplicate_demos(make_demonstrations([t] * 3, x, q))
+        [(0, 1, 0.0)]
+    """
+    tol = float(in_range("rtol", scalar("rtol", rtol), 0.0))
+    found = []
+    arrays = [np.asarray(demos.cartesian, float), np.asarray(demos.joints, float)]
+    scales = []
+    for arr in arrays:
+        extent = float(np.max(np.ptp(arr.reshape(-1, arr.shape[-1]), axis=0))) if arr.size else 0.0
+        scales.append(extent if extent > 0 else 1.0)
+    m = arrays[0].shape[0]
+    for i in range(m):
+        for j in range(i + 1, m):
+            d = max(float(np.max(np.abs(a[i] - a[j]))) / sc for a, sc in zip(arrays, scales))
+            if d <= tol:
+                found.append((i, j, d))
+    return found
 
 
 def save_npz(demos: Demonstrations, path) -> Path:

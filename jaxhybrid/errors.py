@@ -46,4 +46,21 @@ class ConvergenceWarning(JaxHybridWarning):
 
 
 class ModelWarning(JaxHybridWarning):
-    """A robot model loads, but something in it is probably not what its author meant."""
+    """A model -- a robot model, or a fitted mixture -- is usable, but something in it is probably
+    not what its author meant."""
+
+
+class DataWarning(JaxHybridWarning):
+    """The demonstrations and the settings disagree (start posture, durations, tau), or the
+    demonstrations themselves look wrong (identical or near-identical demos)."""
+
+
+class EmptyComponentWarning(ConvergenceWarning, ModelWarning):
+    """EM left GMM components with weight ~0 (:attr:`jaxhybrid.gmm.EMInfo.num_empty` > 0): the
+    fitted mixture has fewer effective states than asked for. Both a convergence and a model warning."""
+
+
+class GoalNotReachedWarning(JaxHybridWarning):
+    """An adapted trajectory ends farther from its goal than ``HybridConfig.goal_tolerance``
+    (``AdaptResult.reached`` is False); the message names the goal, the error and any joint-limit
+    violation."""

@@ -40,7 +40,7 @@ from jax.scipy.linalg import solve_triangular
 from jax.scipy.special import logsumexp
 
 from jaxhybrid._validate import as_finite_array, integer, positive
-from jaxhybrid.errors import ConvergenceWarning, InvalidInputError
+from jaxhybrid.errors import ConvergenceWarning, EmptyComponentWarning, InvalidInputError
 
 Array = jax.Array
 
@@ -260,7 +260,8 @@ def warn_if_degenerate(info: EMInfo, config: EMConfig = EMConfig(), what: str = 
     """Eagerly turn an (unbatched, concrete) :class:`EMInfo` into :class:`ConvergenceWarning` warnings.
 
     Warns when EM ended on a singular covariance, ended unconverged after ``config.max_iter``
-    iterations, or left components (nearly) empty. ``what`` names the fit in the messages.
+    iterations, or left components (nearly) empty (then :class:`~jaxhybrid.errors.EmptyComponentWarning`,
+    a ConvergenceWarning and a ModelWarning). ``what`` names the fit in the messages.
     """
     if bool(info.singular):
         warnings.warn(f"{what}: EM stopped after {int(info.num_iter)} iterations because a component covariance became "
@@ -272,7 +273,7 @@ def warn_if_degenerate(info: EMInfo, config: EMConfig = EMConfig(), what: str = 
     if int(info.num_empty) > 0:
         warnings.warn(f"{what}: {int(info.num_empty)} component(s) ended with weight ~0 (less than {EMPTY_MASS:g} "
                       "sample's worth); fewer components would do, or the data are duplicated",
-                      ConvergenceWarning, stacklevel=stacklevel)
+                      EmptyComponentWarning, stacklevel=stacklevel)
 
 
 def _check_counts(n: int, num_components: int) -> None:

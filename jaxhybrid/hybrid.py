@@ -25,6 +25,7 @@ import numpy as np
 
 from jaxhybrid import costs as _costs
 from jaxhybrid.dmp import AffineRollout, affine_rollout, apply_affine, endpoint_goal, make_dmp_params
+from jaxhybrid._validate import positive, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig, EMInfo
 from jaxhybrid.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass_batch, make_ik_params
@@ -45,6 +46,9 @@ class HybridConfig:
         exact_endpoint: place both DMPs' attractors so that their 7-s rollouts *end* at the goal
             (:func:`jaxhybrid.dmp.endpoint_goal`); ``False`` uses the goal itself as attractor
             (the textbook DMP, which leaves a ~2 mm end offset with a 4-state GMR forcing).
+        goal_tolerance: a goal counts as reached (``reached`` of the rollout, baseline and
+            :class:`~jaxhybrid.methods.AdaptResult`) when the executed hand ends within this
+            distance of it (m; default 1 mm; finite and > 0).
     """
 
     num_components: int = 4
@@ -52,6 +56,11 @@ class HybridConfig:
     ik_feedback: bool = True
     cost_feedback: bool = False
     exact_endpoint: bool = True
+    goal_tolerance: float = 1e-3
+
+    def __post_init__(self):
+        tol = positive("config.goal_tolerance", scalar("config.goal_tolerance", self.goal_tolerance))
+        object.__setattr__(self, "goal_tolerance", float(tol))
 
 
 class HybridParams(NamedTuple):
@@ -112,6 +121,7 @@ class RolloutResult(NamedTuple):
     limit_violation: jax.Array  # () largest distance of the executed trajectory beyond a joint limit (rad)
     num_beyond_limits: jax.Array  # () samples of the executed trajectory with some joint beyond its limits
     ik_q: jax.Array | None = None  # (N, D) the IK pass at theta (only with ``store_ik=True``)
+    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance
 
 
 def _default_dtype():
@@ -312,12 +322,14 @@ def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, i
     )
     ee = jax.vmap(kin.fk)(q)
     viol, num_beyond = _limit_scores(q, model.lower, model.upper)
+    goal_error = jnp.linalg.norm(ee[-1] - problem.goal)
     return RolloutResult(
         cost=parts,
         q=q,
         ee=ee,
         joint_goal=joint_goal,
-        goal_error=jnp.linalg.norm(ee[-1] - problem.goal),
+        goal_error=goal_error,
+        reached=goal_error <= config.goal_tolerance,
         ik_goal_error=ik_error,
         cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
         min_sigma=jnp.minimum(ik_sigma, jnp.min(sigma)),
@@ -352,6 +364,7 @@ class BaselineResult(NamedTuple):
     cost: _costs.CostParts  # the hybrid cost of theta = 0, for reference
     limit_violation: jax.Array  # () rad
     num_beyond_limits: jax.Array  # ()
+    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance
 
 
 def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params: HybridParams,
@@ -369,10 +382,12 @@ def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params:
     hybrid_at_zero = _rollout_from_joint_goal(kin, model, problem, theta0, ik.q_final, ik.final_error, ik.min_sigma,
                                               nullspace, params, config)
     viol, num_beyond = _limit_scores(ik.q, model.lower, model.upper)
+    goal_error = jnp.linalg.norm(ee[-1] - problem.goal)
     return BaselineResult(
         q=ik.q,
         ee=ee,
-        goal_error=jnp.linalg.norm(ee[-1] - problem.goal),
+        goal_error=goal_error,
+        reached=goal_error <= config.goal_tolerance,
         cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
         min_sigma=ik.min_sigma,
         cost=hybrid_at_zero.cost,

@@ -24,7 +24,7 @@ Register a new one with :func:`register_method`. Static settings of all methods 
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -112,6 +112,10 @@ class AdaptResult(NamedTuple):
         initial_cost: () J at theta = 0.
         trace: (U,) cost of the current theta per update (methods without search: (1,)).
         min_sigma: () smallest singular value of the task Jacobian met.
+        reached: () bool, ``goal_error <= config.goal_tolerance`` (:class:`~jaxhybrid.hybrid.HybridConfig`,
+            default 1 mm). An unreachable goal gives a finite result with ``reached = False``;
+            :meth:`~jaxhybrid.policy.HybridPolicy.adapt` then warns (``GoalNotReachedWarning``). ``None``
+            from a method that does not set it (``adapt`` fills it in from ``goal_error``).
     """
 
     q: jax.Array
@@ -127,6 +131,7 @@ class AdaptResult(NamedTuple):
     initial_cost: jax.Array
     trace: jax.Array
     min_sigma: jax.Array
+    reached: Any = None
 
 
 MethodFn = Callable[[MethodContext, hybrid.HybridModel, hybrid.HybridProblem, jax.Array], AdaptResult]
@@ -166,7 +171,7 @@ def _from_rollout(res: hybrid.RolloutResult, problem, theta, initial_cost, trace
     return AdaptResult(q=res.q, ee=res.ee, path=problem.path, ik_q=ik_q, theta=theta, goal_error=res.goal_error,
                        path_rms=res.cartesian_rms, limit_violation=res.limit_violation,
                        num_beyond_limits=res.num_beyond_limits, cost=res.cost, initial_cost=initial_cost,
-                       trace=trace, min_sigma=res.min_sigma)
+                       trace=trace, min_sigma=res.min_sigma, reached=res.reached)
 
 
 def _from_ik(base: hybrid.BaselineResult, problem, theta) -> AdaptResult:
@@ -174,7 +179,7 @@ def _from_ik(base: hybrid.BaselineResult, problem, theta) -> AdaptResult:
     return AdaptResult(q=base.q, ee=base.ee, path=problem.path, ik_q=base.q, theta=theta, goal_error=base.goal_error,
                        path_rms=base.cartesian_rms, limit_violation=base.limit_violation,
                        num_beyond_limits=base.num_beyond_limits, cost=base.cost, initial_cost=base.cost.total,
-                       trace=base.cost.total[None], min_sigma=base.min_sigma)
+                       trace=base.cost.total[None], min_sigma=base.min_sigma, reached=base.reached)
 
 
 def _zeros(ctx: MethodContext, model) -> jax.Array:

@@ -34,17 +34,14 @@ import numpy as np
 from jaxhybrid import hybrid, methods as _methods
 from jaxhybrid import nullspace as _ns
 from jaxhybrid.demo_files import atomic_write
-from jaxhybrid.errors import InvalidInputError, JaxHybridError, UnknownNameError
+from jaxhybrid.demos import DUPLICATE_RTOL, find_duplicate_demos
+from jaxhybrid.errors import DataWarning, GoalNotReachedWarning, InvalidInputError, JaxHybridError, UnknownNameError
 from jaxhybrid.gmm import EMConfig
 
 FORMAT = "jaxhybrid-policy"
 FORMAT_VERSION = 1
 KINEMATICS = ("chain", "mjx", "pallas")
 NULLSPACES = ("constant", "rbf", "attractor")
-
-
-class DataWarning(UserWarning):
-    """The demonstrations and the settings disagree (start posture, durations, tau)."""
 
 
 def make_nullspace(kind: str, num_dofs: int, *, num_basis: int = 5, gain: float = 1.0, q_preferred=None):
@@ -87,9 +84,9 @@ def _start_from(robot, demos, q_start) -> tuple[np.ndarray, str]:
     return q, "given"
 
 
-def _warn(msg: str, log: list) -> None:
+def _warn(msg: str, log: list, category=DataWarning) -> None:
     log.append(msg)
-    warnings.warn(msg, DataWarning, stacklevel=3)
+    warnings.warn(msg, category, stacklevel=3)
 
 
 def _durations(demos) -> np.ndarray:
@@ -134,7 +131,7 @@ class HybridPolicy:
             num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
             em: EMConfig = EMConfig(max_iter=300, tol=1e-3), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
-            dmp_kwargs=None) -> "HybridPolicy":
+            dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL) -> "HybridPolicy":
         """Fit both probabilistic DMPs on ``demos`` for ``robot`` (eager; validated before any compile).
 
         Args:
@@ -150,10 +147,16 @@ class HybridPolicy:
                 float32, where a mean log-likelihood of order 10 resolves only ~1e-6, so the
                 library-wide 1e-6 would often end "unconverged" on rounding noise.
             params, config, settings: cost hyper-parameters, static problem settings, method settings.
+            duplicate_rtol: demos closer than this (relative to the data's extent, in both spaces)
+                are reported as near-identical (:func:`jaxhybrid.demos.find_duplicate_demos`).
 
         Warns:
             DataWarning: fk(q_start) more than 1 cm from the demos' Cartesian start; durations that
-            differ by more than 20 % without time normalisation; (N - 1) dt different from tau.
+            differ by more than 20 % without time normalisation; (N - 1) dt different from tau;
+            identical or near-identical demos (named).
+            ConvergenceWarning: a GMM fit ended unconverged or singular;
+            EmptyComponentWarning (a ConvergenceWarning and a ModelWarning): components with weight ~0.
+            Every warning is also kept in ``info["warnings"]``.
         """
         hybrid.check_demo_arrays(demos, robot)
         if config is None:
@@ -182,6 +185,15 @@ class HybridPolicy:
         if abs(span - tau) > 0.01 * tau:
             _warn(f"(N - 1) dt = {span:.3f} s differs from tau = {tau:.3f} s: the DMPs run at {tau:.3f} s while the "
                   f"demonstrations last {span:.3f} s (leave tau unset to take it from the data)", log)
+        labels = list(getattr(demos, "names", ()) or ())
+        label = lambda i: f"{i} ({labels[i]!r})" if i < len(labels) and labels[i] else str(i)  # noqa: E731
+        dups = find_duplicate_demos(demos, duplicate_rtol)
+        if dups:
+            pairs = ", ".join(f"{label(i)} and {label(j)}" + (" (identical)" if d == 0 else f" (differ by {d:.2g} of the "
+                                                                                              "data's extent)")
+                              for i, j, d in dups)
+            _warn(f"near-identical demonstrations (rtol={duplicate_rtol:g}): demos {pairs}; a duplicated demo adds "
+                  "no information but counts twice in the GMM fits (remove the copies)", log)
         q0, q_source = _start_from(robot, demos, q_start)
         lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
         if np.any(q0 < lo - 1e-9) or np.any(q0 > hi + 1e-9):
@@ -203,7 +215,7 @@ class HybridPolicy:
                 warnings.simplefilter("always")
                 warn_if_degenerate(inf, config.em, what)
             for w in caught:
-                _warn(str(w.message), log)
+                _warn(str(w.message), log, w.category)
         ns_spec = {"kind": nullspace, "num_basis": int(num_basis), "gain": float(attractor_gain),
                    "q_preferred": q0.tolist()}
         ns = make_nullspace(nullspace, robot.num_dofs, num_basis=num_basis, gain=attractor_gain, q_preferred=q0)
@@ -273,7 +285,11 @@ class HybridPolicy:
         Returns:
             :class:`~jaxhybrid.methods.AdaptResult` (NumPy arrays): the executed joint trajectory,
             the IK pass at theta*, the hand path, the goal error, joint-limit violations, the cost
-            parts and the search trace.
+            parts, the search trace and ``reached`` (goal error within ``config.goal_tolerance``).
+
+        Warns:
+            GoalNotReachedWarning: per goal not reached, naming the goal index, the goal, the error
+                and the joint-limit violation (the result is still returned, with ``reached = False``).
         """
         _methods.get_method(method)  # unknown names fail before anything is built
         goals = hybrid.check_goals(goal, "goal")
@@ -284,7 +300,24 @@ class HybridPolicy:
             probs = [self.problem(g, start) for g in goals]
             problems = jax.tree.map(lambda *a: jnp.stack(a), *probs)
             res = self.compiled(method, settings, batched=True)(self.model, problems, jax.random.split(key, len(goals)))
-        return jax.tree.map(np.asarray, jax.device_get(res))
+        res = jax.tree.map(np.asarray, jax.device_get(res))
+        return self._report_reached(res, goals, method)
+
+    def _report_reached(self, res: _methods.AdaptResult, goals: np.ndarray, method: str) -> _methods.AdaptResult:
+        """Fill ``reached`` where a method left it unset and warn about every goal not reached."""
+        tol = float(self.config.goal_tolerance)
+        if res.reached is None:
+            res = res._replace(reached=np.asarray(res.goal_error) <= tol)
+        flags, errors = np.atleast_1d(res.reached), np.atleast_1d(res.goal_error)
+        viol, beyond = np.atleast_1d(res.limit_violation), np.atleast_1d(res.num_beyond_limits)
+        for i in np.flatnonzero(~flags.astype(bool)):
+            goal = np.atleast_2d(goals)[i]
+            limits = (f"; the joints go up to {float(viol[i]):.3g} rad beyond their limits in {int(beyond[i])} samples"
+                      if float(viol[i]) > 0 else "")
+            warnings.warn(f"goal {int(i)} {np.round(goal, 4).tolist()} not reached by method {method!r}: the hand ends "
+                          f"{float(errors[i]) * 1e3:.3f} mm from it (goal_tolerance {tol * 1e3:g} mm){limits}; "
+                          "result.reached is False", GoalNotReachedWarning, stacklevel=3)
+        return res
 
     # ------------------------------------------------------------------ save / load
 
@@ -305,7 +338,7 @@ class HybridPolicy:
                        "num_dofs": self.num_dofs, "num_components": int(self.config.num_components)},
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
-                       "exact_endpoint": self.config.exact_endpoint},
+                       "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance},
             "settings": dataclasses.asdict(self.settings),
             "nullspace": self.nullspace_spec, "kinematics": self.kinematics,
             "kin_static": {"joint_types": list(getattr(self.kin, "joint_types", ())),
@@ -345,7 +378,7 @@ class HybridPolicy:
         c = header["config"]
         config = hybrid.HybridConfig(num_components=c["num_components"], em=EMConfig(**c["em"]),
                                      ik_feedback=c["ik_feedback"], cost_feedback=c["cost_feedback"],
-                                     exact_endpoint=c["exact_endpoint"])
+                                     exact_endpoint=c["exact_endpoint"], goal_tolerance=c.get("goal_tolerance", 1e-3))
         sh = header["shapes"]
         template_model = _model_template(sh, config)
         model = _unflatten(template_model, arrays, "model", path)
