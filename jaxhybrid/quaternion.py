@@ -56,12 +56,20 @@ def _parts(q):
 
 def quat_multiply(a: Array, b: Array) -> Array:
     """Hamilton product :math:`a b` ((..., 4) each, broadcast), i.e. rotation b then a."""
-    aw, ax, ay, az = _parts(a)
-    bw, bx, by, bz = _parts(b)
-    return jnp.stack([aw * bw - ax * bx - ay * by - az * bz,
-                      aw * bx + ax * bw + ay * bz - az * by,
-                      aw * by - ax * bz + ay * bw + az * bx,
-                      aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    shape = jnp.broadcast_shapes(a.shape, b.shape)
+    a, b = jnp.broadcast_to(a, shape), jnp.broadcast_to(b, shape)
+    return jnp.stack(quat_multiply_entries(_parts(a), _parts(b)), axis=-1)
+
+
+def quat_multiply_entries(a, b) -> list:
+    """:func:`quat_multiply` on 4 separate entries each (arrays of a common shape or floats)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw]
 
 
 def quat_conjugate(q: Array) -> Array:
@@ -120,15 +128,24 @@ def quat_log(q: Array) -> Array:
 
     .. math:: \\log(q) = 2\\,\\mathrm{atan2}(|v|, w)\\, v / |v|,\\qquad q = (w, v),\\ w \\ge 0
     """
-    q = positive_hemisphere(q)
-    w, v = q[..., :1], q[..., 1:]
-    n2 = jnp.sum(v * v, axis=-1, keepdims=True)
+    return jnp.stack(quat_log_entries(_parts(q)), axis=-1)
+
+
+def quat_log_entries(q) -> list:
+    """:func:`quat_log` on 4 separate entries (w, x, y, z) of a common shape; returns 3 entries.
+
+    The kernel used inside the batched IK loop, where quaternions exist only as separate entries.
+    """
+    w, x, y, z = q
+    sign = jnp.where(w < 0, -1.0, 1.0)
+    w = w * sign
+    n2 = x * x + y * y + z * z
     small = n2 < _SMALL_VEC2 * jnp.maximum(w * w, _SMALL_VEC2)
     n = jnp.sqrt(jnp.where(small, 1.0, n2))
     w_safe = jnp.where(small, w, 1.0)
     series = 2.0 / w_safe * (1.0 - n2 / (3.0 * w_safe * w_safe))
-    coef = jnp.where(small, series, 2.0 * jnp.arctan2(n, w) / n)
-    return coef * v
+    coef = jnp.where(small, series, 2.0 * jnp.arctan2(n, w) / n) * sign
+    return [coef * x, coef * y, coef * z]
 
 
 def quat_error(a: Array, b: Array) -> Array:
@@ -169,11 +186,12 @@ def matrix_to_quat(mat: Array) -> Array:
     so there is no cancellation near 180 degrees.
     """
     m = jnp.asarray(mat)
-    return positive_hemisphere(matrix_entries_to_quat([[m[..., r, c] for c in range(3)] for r in range(3)]))
+    entries = matrix_entries_to_quat([[m[..., r, c] for c in range(3)] for r in range(3)])
+    return positive_hemisphere(jnp.stack(entries, axis=-1))
 
 
-def matrix_entries_to_quat(m) -> Array:
-    """:func:`matrix_to_quat` on a nested 3x3 list of entries of a common shape (sign not fixed).
+def matrix_entries_to_quat(m) -> list:
+    """:func:`matrix_to_quat` on a nested 3x3 list of entries of a common shape: 4 entries, sign not fixed.
 
     The kernel used inside the batched IK loop, where the matrix exists only as separate entries.
     """
@@ -188,8 +206,7 @@ def matrix_entries_to_quat(m) -> Array:
     use_w = (cands[0] >= cands[1]) & (cands[0] >= cands[2]) & (cands[0] >= cands[3])
     use_x = ~use_w & (cands[1] >= cands[2]) & (cands[1] >= cands[3])
     use_y = ~use_w & ~use_x & (cands[2] >= cands[3])
-    out = [jnp.where(use_w, a, jnp.where(use_x, b, jnp.where(use_y, c, d))) for a, b, c, d in zip(qw, qx, qy, qz)]
-    return jnp.stack(out, axis=-1)
+    return [jnp.where(use_w, a, jnp.where(use_x, b, jnp.where(use_y, c, d))) for a, b, c, d in zip(qw, qx, qy, qz)]
 
 
 def from_xyzw(q: Array) -> Array:

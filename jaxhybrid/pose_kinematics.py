@@ -1,0 +1,200 @@
+"""End-effector pose (position + orientation) and the 6-row geometric Jacobian of a chain.
+
+Extends :class:`~jaxhybrid.kinematics.ChainKinematics` (which gives the position and the 3 position
+rows) by the orientation of the end-effector frame (a site's frame, or a body's frame) and the
+rotational rows of the Jacobian:
+
+.. math:: R_{world,ee}(q) = R_{world,D-1}(q)\\, M_{D-1}(q_{D-1})\\, C_{ee},\\qquad
+          J = \\begin{bmatrix} z_i \\times (p_{ee} - p_i) \\\\ z_i \\end{bmatrix} \\text{ (hinge)},\\quad
+          \\begin{bmatrix} z_i \\\\ 0 \\end{bmatrix} \\text{ (slide)}
+
+in MuJoCo's convention (``mj_jacSite``/``mj_jacBody``: rows 0-2 ``jacp``, rows 3-5 ``jacr``, the
+angular velocity in the world frame). The constant :math:`C_{ee}` (the end-effector frame in the
+last joint frame after its motion) is computed on the host, once, from MuJoCo C's forward
+kinematics at one posture; it does not depend on q.
+
+The kernel :func:`fk_pose_jacobian_lists` repeats the arithmetic of
+:func:`jaxhybrid.kinematics.fk_jacobian_lists` operation for operation, so the position and its
+rows are bit-identical to the chain backend's (tested), and works on per-joint entries of any
+common batch shape like it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub, _values, sincos
+from jaxhybrid.quaternion import matrix_entries_to_quat, positive_hemisphere
+
+
+#: Entries of the derived end-effector rotation this close to 0 or +-1 are set to exactly that
+#: (they come out of a float64 product of rotations with ~1e-16 round-off).
+_SNAP_TOL = 1e-12
+
+
+@dataclasses.dataclass(frozen=True)
+class PoseKinematics:
+    """Chain kinematics with the end-effector orientation (pytree; array fields are leaves).
+
+    Attributes:
+        chain: the position backend (its constants, limits and joint metadata).
+        ee_rot: (3, 3) end-effector frame in the last joint frame after its motion.
+    """
+
+    chain: ChainKinematics
+    ee_rot: np.ndarray
+
+    @property
+    def num_dofs(self) -> int:
+        """Number D of joints (static)."""
+        return self.chain.num_dofs
+
+    @property
+    def lower(self):
+        return self.chain.lower
+
+    @property
+    def upper(self):
+        return self.chain.upper
+
+    def fk_pose(self, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """End-effector position (3,) and orientation (4,) wxyz with w >= 0 at ``q`` (D,)."""
+        pos, rot, _ = self.fk_pose_and_jacobian(q)
+        return pos, positive_hemisphere(jnp.stack(matrix_entries_to_quat([[rot[r, c] for c in range(3)] for r in range(3)])))
+
+    def pose_jacobian(self, q: jax.Array) -> jax.Array:
+        """(6, D) geometric Jacobian, rows: linear velocity (3), angular velocity (3), world frame."""
+        return self.fk_pose_and_jacobian(q)[2]
+
+    def fk_pose_and_jacobian(self, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """Position (3,), rotation matrix (3, 3) and Jacobian (6, D) at one ``q`` (D,); callers vmap."""
+        q = jnp.asarray(q)
+        if q.shape != (self.num_dofs,):
+            from jaxhybrid.errors import InvalidInputError
+
+            raise InvalidInputError("q", f"expected shape ({self.num_dofs},), got {q.shape}")
+        qs = [q[i] for i in range(self.num_dofs)]
+        pos, rot, jac = fk_pose_jacobian_lists(self, qs)
+        full = lambda x: jnp.full(q.shape[1:], x, q.dtype) if isinstance(x, float) else x.astype(q.dtype)  # noqa: E731
+        return (jnp.stack([full(x) for x in pos]), jnp.stack([jnp.stack([full(x) for x in r]) for r in rot]),
+                jnp.stack([jnp.stack([full(x) for x in r]) for r in jac]))
+
+
+jax.tree_util.register_dataclass(PoseKinematics)
+
+
+def fk_pose_jacobian_lists(pkin: PoseKinematics, qs: list) -> tuple[list, list, list]:
+    """Pose and 6-row Jacobian on per-joint entries (the kernel of every batch layout).
+
+    Args:
+        pkin: the chain with its end-effector orientation.
+        qs: D arrays of a common (batch) shape, ``qs[i]`` the value of joint i.
+
+    Returns:
+        ``(pos, rot, jac)``: 3 entries, 3x3 nested entries, 6 rows of D entries (arrays of the batch
+        shape, or Python floats for constant entries).
+    """
+    kin = pkin.chain
+    rot_c, pos_c, ee_c = _values(kin.frame_rot), _values(kin.frame_pos), _values(kin.ee_local)
+    ee_r = _values(pkin.ee_rot)
+    axes, anchors = [], []
+    rot_m, pos_m = None, None
+    for i, kind in enumerate(kin.joint_types):  # same operations, same order as kinematics.fk_jacobian_lists
+        if rot_m is None:
+            rot = [[rot_c[i][r][c] for c in range(3)] for r in range(3)]
+            pos = [pos_c[i][r] for r in range(3)]
+        else:
+            rot = [[_add(*[_mul(rot_m[r][k], rot_c[i][k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
+            pos = [_add(pos_m[r], *[_mul(rot_m[r][k], pos_c[i][k]) for k in range(3)]) for r in range(3)]
+        axis = [rot[r][2] for r in range(3)]
+        axes.append(axis)
+        anchors.append(pos)
+        if kind == "hinge":
+            s, c = sincos(qs[i])
+            rot_m = [[_add(_mul(c, rot[r][0]), _mul(s, rot[r][1])),
+                      _sub(_mul(c, rot[r][1]), _mul(s, rot[r][0])), rot[r][2]] for r in range(3)]
+            pos_m = pos
+        else:
+            rot_m = rot
+            pos_m = [_add(pos[r], _mul(qs[i], axis[r])) for r in range(3)]
+    p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
+    r_ee = [[_add(*[_mul(rot_m[r][k], ee_r[k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
+    jac = [[None] * kin.num_dofs for _ in range(6)]
+    for i, kind in enumerate(kin.joint_types):
+        z = axes[i]
+        if kind == "hinge":
+            d = [_sub(p_ee[r], anchors[i][r]) for r in range(3)]
+            col = [_sub(_mul(z[1], d[2]), _mul(z[2], d[1])),
+                   _sub(_mul(z[2], d[0]), _mul(z[0], d[2])),
+                   _sub(_mul(z[0], d[1]), _mul(z[1], d[0]))] + list(z)
+        else:
+            col = list(z) + [0.0, 0.0, 0.0]
+        for r in range(6):
+            jac[r][i] = col[r]
+    return p_ee, r_ee, jac
+
+
+# ---------------------------------------------------------------- host side
+
+
+def _last_joint_rotation(kin: ChainKinematics, q: np.ndarray) -> np.ndarray:
+    """Rotation of the last joint frame after its motion at ``q`` (float64 NumPy)."""
+    rot_m = None
+    for i, kind in enumerate(kin.joint_types):
+        rot = np.asarray(kin.frame_rot[i], dtype=float) if rot_m is None else rot_m @ np.asarray(kin.frame_rot[i])
+        if kind == "hinge":
+            c, s = np.cos(q[i]), np.sin(q[i])
+            rot_m = rot @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        else:
+            rot_m = rot
+    return rot_m
+
+
+def reference_pose_and_jacobian(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MuJoCo C reference: position (3,), rotation matrix (3, 3) and (6, D) Jacobian, float64.
+
+    ``mj_kinematics`` + ``mj_comPos`` + ``mj_jacSite`` / ``mj_jacBody`` (rows jacp, jacr) and
+    ``site_xmat`` / ``xmat``.
+    """
+    m = robot.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = robot.full_qpos(q)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    if robot.ee_kind == "site":
+        mujoco.mj_jacSite(m, d, jacp, jacr, robot.ee_id)
+        pos, mat = d.site_xpos[robot.ee_id].copy(), d.site_xmat[robot.ee_id].reshape(3, 3).copy()
+    else:
+        mujoco.mj_jacBody(m, d, jacp, jacr, robot.ee_id)
+        pos, mat = d.xpos[robot.ee_id].copy(), d.xmat[robot.ee_id].reshape(3, 3).copy()
+    return pos, mat, np.vstack([jacp, jacr])[:, list(robot.dof_adr)]
+
+
+def pose_kinematics(robot, kin: ChainKinematics | None = None) -> PoseKinematics:
+    """Build the :class:`PoseKinematics` of a :class:`~jaxhybrid.robot.Robot` (host side, eager).
+
+    Args:
+        robot: the robot (MuJoCo model, end-effector site or body).
+        kin: its chain backend, ``robot.chain()`` if ``None``.
+
+    Examples:
+        >>> from jaxhybrid.robot import planar_arm
+        >>> pkin = pose_kinematics(planar_arm(3))
+        >>> pkin.pose_jacobian(np.zeros(3)).shape
+        (6, 3)
+    """
+    kin = robot.chain() if kin is None else kin
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -1.0)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, 1.0)
+    q = np.clip(np.asarray(robot.q_start, dtype=float), lo, hi)
+    _, mat, _ = reference_pose_and_jacobian(robot, q)
+    ee_rot = _last_joint_rotation(kin, q).T @ mat
+    for exact in (0.0, 1.0, -1.0):  # exact constants fold away at trace time (see jaxhybrid.kinematics)
+        ee_rot[np.abs(ee_rot - exact) < _SNAP_TOL] = exact
+    return PoseKinematics(chain=kin, ee_rot=ee_rot)
