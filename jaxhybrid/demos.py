@@ -476,35 +476,39 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
         InvalidInputError: ``path`` unreadable or missing keys; bad content as in :func:`make_demonstrations`.
     """
     try:
-        data = np.load(path, allow_pickle=False)
-    except Exception as exc:
+        with open(path, "rb") as fh:  # our own handle: closed even when numpy fails half-way (damaged zip)
+            archive = np.load(fh, allow_pickle=False)
+            if not hasattr(archive, "files"):
+                raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
+            with archive:
+                data = {k: archive[k] for k in archive.files}  # read everything while the file is open
+    except InvalidInputError:
+        raise
+    except Exception as exc:  # OSError, BadZipFile, EOFError, ValueError (pickled object arrays refused)
         raise InvalidInputError("path", f"cannot read {path} as npz ({exc})") from None
-    if not hasattr(data, "files"):
-        raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
-    with data:
-        keys = set(data.files)
-        if {"time", "cartesian", "joints"} <= keys:
-            names = [str(n) for n in data["names"]] if "names" in keys else None
-            demos = make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps, names=names)
-            if "durations" in keys:
-                durations = as_finite_array("durations", data["durations"], shape=(demos.time.shape[0],))
-                demos = demos._replace(durations=durations)
-            return demos
-        m = 0
-        while f"time_{m}" in keys:
-            m += 1
-        if m == 0:
-            raise InvalidInputError("path", f"{path} has neither keys time/cartesian/joints nor time_0..., found {sorted(keys)}")
-        for name in ("cartesian", "joints"):
-            missing = [f"{name}_{i}" for i in range(m) if f"{name}_{i}" not in keys]
-            if missing:
-                raise InvalidInputError("path", f"{path} lacks keys {missing}")
-        return make_demonstrations(
-            [data[f"time_{i}"] for i in range(m)],
-            [data[f"cartesian_{i}"] for i in range(m)],
-            [data[f"joints_{i}"] for i in range(m)],
-            num_steps,
-        )
+    keys = set(data)
+    if {"time", "cartesian", "joints"} <= keys:
+        names = [str(n) for n in data["names"]] if "names" in keys else None
+        demos = make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps, names=names)
+        if "durations" in keys:
+            durations = as_finite_array("durations", data["durations"], shape=(demos.time.shape[0],))
+            demos = demos._replace(durations=durations)
+        return demos
+    m = 0
+    while f"time_{m}" in keys:
+        m += 1
+    if m == 0:
+        raise InvalidInputError("path", f"{path} has neither keys time/cartesian/joints nor time_0..., found {sorted(keys)}")
+    for name in ("cartesian", "joints"):
+        missing = [f"{name}_{i}" for i in range(m) if f"{name}_{i}" not in keys]
+        if missing:
+            raise InvalidInputError("path", f"{path} lacks keys {missing}")
+    return make_demonstrations(
+        [data[f"time_{i}"] for i in range(m)],
+        [data[f"cartesian_{i}"] for i in range(m)],
+        [data[f"joints_{i}"] for i in range(m)],
+        num_steps,
+    )
 
 
 def save_csv(demos: Demonstrations, directory, prefix: str = "demo") -> list[Path]:

@@ -180,7 +180,25 @@ def check_demo_arrays(demos, robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     time = np.asarray(demos.time, dtype=float)
     if time.shape != cart.shape[:2]:
         raise InvalidInputError("demos.time", f"expected {cart.shape[:2]}, got {time.shape}")
+    names = tuple(getattr(demos, "names", ()) or ())
+    for field_name, arr in (("demos.time", time), ("demos.cartesian", cart), ("demos.joints", joints)):
+        _check_demo_values(field_name, arr, names)
     return time, cart, joints
+
+
+def _check_demo_values(field_name: str, arr: np.ndarray, names: tuple) -> None:
+    """NaN/inf, or a magnitude the working float dtype cannot hold (float32: 3.4e38), named by demo,
+    row and column -- checked on the float64 input, before the cast would turn it into inf."""
+    limit = float(np.finfo(_default_dtype()).max)
+    for bad, what in ((~np.isfinite(arr), "a NaN/inf value"),
+                      (np.isfinite(arr) & (np.abs(arr) > limit), f"a value beyond the {np.dtype(_default_dtype()).name} "
+                                                                 f"range (|x| > {limit:.3g})")):
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            demo = f"demo {idx[0]}" + (f" ({names[idx[0]]!r})" if idx[0] < len(names) else "")
+            col = f", column {idx[2]}" if arr.ndim == 3 else ""
+            raise InvalidInputError(field_name, f"{demo} has {what} at row {idx[1]}{col} (value {arr[idx]:.6g}; "
+                                                f"{int(bad.sum())} such value(s) in all)")
 
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
@@ -214,6 +232,8 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     q0 = np.asarray(robot.q_start if q_start is None else q_start, dtype=float)
     if q0.shape != (robot.num_dofs,) or not np.all(np.isfinite(q0)):
         raise InvalidInputError("q_start", f"expected {robot.num_dofs} finite values, got {q0.shape}")
+    if hasattr(robot, "check_posture"):
+        robot.check_posture(q0, "q_start")  # within the joint limits (names the joints)
     dmp_kwargs = dict(dmp_kwargs or {})
     p_cart = make_dmp_params(3, tau=tau, dt=dt, **dmp_kwargs)
     p_joint = make_dmp_params(robot.num_dofs, tau=tau, dt=dt, **dmp_kwargs)

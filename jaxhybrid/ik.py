@@ -13,10 +13,18 @@ this posture -- the z row of a planar arm in the x-y plane, always (unless all o
 :math:`\\sigma_{min}` is taken over the other rows (so a planar arm is not damped at good postures),
 and the row's entry of :math:`J J^T` is replaced by a positive constant, which leaves the step
 unchanged (that row of ``J`` is zero) and keeps the 3x3 solve regular. The damping actually used is
-recorded (:attr:`IKResult.max_damping`). Limitations: only rows along the frame axes are detected (a
-planar arm in a tilted plane is still damped everywhere); and at a posture where a row of a 3-D
-arm's J is *exactly* zero (e.g. stretched exactly along x) that direction is left out too -- the
-step is then still the exact pseudo-inverse, but ``min_sigma`` does not report that direction. By default the Cartesian increment is closed-loop,
+recorded (:attr:`IKResult.max_damping`).
+
+A flat direction in any orientation -- the normal of a planar arm whose plane is tilted, where J
+has no zero row but rank 2 at every posture -- is left out the same way: the eigenvector u of the
+smallest eigenvalue of :math:`J J^T` is tested on J itself, :math:`\|J^T u\|^2 \le`
+:data:`FLAT_DIRECTION_TOL` :math:`\|J\|_F^2` (:math:`\sigma \lesssim 10^{-4}\|J\|_F`), and
+:math:`\max(\|J\|_F^2, \epsilon^2)\, u u^T` is added to :math:`J J^T`. A tilted planar arm then
+steps exactly as the same arm in the x-y plane (undamped :math:`J^+` at good postures). A 3-D arm
+with :math:`\sigma_{min}` above that bound (0.1 mm for a 1-m arm) is damped exactly as before.
+Limitation: at a posture where a 3-D arm's J is singular to within that bound (e.g. stretched
+exactly) the direction is left out too -- the step is then the exact pseudo-inverse (no motion
+along the lost direction), but ``min_sigma`` reports the task's remaining directions. By default the Cartesian increment is closed-loop,
 :math:`\\xi_t - fk(q_{t-1})` (equal to eq. 6 when tracking is exact; it removes drift), and the
 open-loop eq.-6 form is ``feedback=False``.
 

@@ -280,3 +280,87 @@ def test_near_singular_3d_postures_are_still_damped_as_before(sigma_min):
     res = ik.ik_pass_checked(robot.chain(), robot.q_start, ik.straight_path(start, start + [0.05, 0.0, 0.0], 10),
                              np.zeros(3), ConstantVelocity(3), np.linspace(1, 0, 10), 0.01)
     assert 0.0 < float(res.max_damping) <= lam_max + 1e-7 and float(res.min_sigma) < eps
+
+
+# ------------------------------------------------------------------ cases of the issue without a test elsewhere
+
+
+def test_fit_model_names_bad_settings_values_and_postures():
+    robot = planar_arm(3)
+    demos = _demos(robot)
+    kin = robot.chain()
+    with pytest.raises(InvalidInputError, match="num_components: must be a positive integer") as exc:
+        hybrid.fit_model(demos, robot, kin, tau=2.0, config=hybrid.HybridConfig(num_components=0))
+    assert exc.value.field == "num_components"  # was a ZeroDivisionError inside the fit
+    # a start posture outside the joint limits is refused, naming the joint
+    with pytest.raises(InvalidInputError, match=r"q_start: outside the joint limits: joint1=3") as exc:
+        hybrid.fit_model(demos, robot, kin, tau=2.0, q_start=[0.4, 3.0, 0.4])
+    # 1e300 fits in float64 but is inf in float32: refused before the cast, naming demo, row and column
+    big = np.array(demos.cartesian)
+    big[1, 7, 2] = 1e300
+    with pytest.raises(InvalidInputError, match=r"demos.cartesian: demo 1 \('demo_001'\) has a value beyond the "
+                                                r"float32 range .* at row 7, column 2") as exc:
+        hybrid.fit_model(demos._replace(cartesian=big), robot, kin, tau=2.0)
+    nan = np.array(demos.joints)
+    nan[2, 3, 0] = np.nan
+    with pytest.raises(InvalidInputError, match=r"demos.joints: demo 2 \('demo_002'\) has a NaN/inf value at row 3, "
+                                                r"column 0"):
+        hybrid.fit_model(demos._replace(joints=nan), robot, kin, tau=2.0)
+
+
+def test_nan_and_wrong_size_goals_are_refused_naming_the_goal(planar_policy):
+    robot, demos, policy = planar_policy
+    with pytest.raises(InvalidInputError, match=r"goal: contains NaN/inf") as exc:
+        hybrid.make_problem(policy.model, jnp.array([jnp.nan, -0.2, 0.2]))
+    assert exc.value.field == "goal"
+    with pytest.raises(InvalidInputError, match=r"goal: expected shape \(3,\), got \(2,\)"):
+        hybrid.make_problem(policy.model, jnp.array([0.1, 0.2]))
+    # under jit the shape is still checked (value checks need concrete goals)
+    with pytest.raises(InvalidInputError, match="goal: expected shape"):
+        jax.jit(lambda g: hybrid.make_problem(policy.model, g).path)(jnp.zeros(4))
+
+
+def test_load_npz_of_a_damaged_or_pickled_file_names_the_file(tmp_path):
+    from jaxhybrid.demos import load_npz
+
+    damaged = tmp_path / "damaged.npz"
+    damaged.write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(InvalidInputError, match="damaged.npz") as exc:
+        load_npz(damaged)
+    assert exc.value.field == "path"
+    pickled = tmp_path / "pickled.npz"
+    obj = np.empty(1, dtype=object)
+    obj[0] = {"x": 1}
+    np.savez(pickled, time=obj, cartesian=obj, joints=obj)
+    with pytest.raises(InvalidInputError, match="pickled.npz") as exc:
+        load_npz(pickled)
+    assert exc.value.field == "path"
+
+
+def test_policy_fit_reports_an_unconverged_gmm():
+    robot = planar_arm(3)
+    with pytest.warns(ConvergenceWarning, match=r"(Cartesian|joint) GMM: EM did not converge in max_iter=2") as rec:
+        policy = jh.HybridPolicy.fit(_demos(robot), robot, num_components=2, em=jh.EMConfig(max_iter=2, tol=1e-12),
+                                     settings=SETTINGS)
+    assert any("did not converge" in m for m in policy.info["warnings"]) and len(rec) >= 1
+
+
+def test_two_runs_in_the_same_second_get_different_run_folders():
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import cli
+
+    cli._register()
+    configs = Path(jh.__file__).resolve().parent / "configs"
+    dirs = []
+    for _ in range(2):  # the same configuration, composed within one second
+        with initialize_config_dir(config_dir=str(configs), version_base="1.3"):
+            cfg = compose("run", overrides=["seed=0"], return_hydra_config=True)
+        dirs.append(OmegaConf.to_container(cfg.hydra.run, resolve=True)["dir"])
+    stamp = [d.rsplit("_", 1)[0] for d in dirs]
+    assert dirs[0] != dirs[1], dirs
+    assert len(dirs[0].rsplit("_", 1)[1]) == 8  # <date>_<random id>
+    assert stamp[0] == stamp[1] or stamp[0][:-2] == stamp[1][:-2]  # same second (or a second boundary)
