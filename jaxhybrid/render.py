@@ -90,6 +90,7 @@ class RenderResult(NamedTuple):
         width, height: pixel size of a video frame (tiled: ``width`` is the sum of the tiles).
         backend: the OpenGL backend used (``"egl"`` / ``"osmesa"``) or None.
         frames: (num_frames, height, width, 3) uint8 frames when asked for (``return_frames``), else None.
+        draw_s, encode_s: the two parts of ``render_s``: drawing the frames, encoding the files.
     """
 
     available: bool
@@ -103,6 +104,8 @@ class RenderResult(NamedTuple):
     height: int
     backend: str | None
     frames: np.ndarray | None = None
+    draw_s: float = 0.0
+    encode_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -431,7 +434,8 @@ def render_motion(out_dir, robot, motions: Mapping[str, np.ndarray], dt: float, 
                 res["num_frames"] / max(res["render_s"], 1e-9), ", ".join(res["files"].values()))
     return RenderResult(True, "", {k: Path(v) for k, v in res["files"].items()}, float(res["render_s"]),
                         time.perf_counter() - t_wall, int(res["num_frames"]), float(settings.fps),
-                        int(res["width"]), int(res["height"]), status.backend, frames)
+                        int(res["width"]), int(res["height"]), status.backend, frames, float(res["draw_s"]),
+                        float(res["encode_s"]))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -556,7 +560,7 @@ def _child_main(job_path: str) -> None:
             if capsules:
                 _link_capsules(m, datas[i], scene, (*colours[i], 1.0 if i == which[0] else 0.55))
             if s["trail"] and k > 0:
-                step = max(1, k // 90)
+                step = max(1, -(-k // 40))  # at most 40 segments per path
                 idx = list(range(0, k + 1, step)) + ([k] if k % step else [])
                 for a, b in zip(idx[:-1], idx[1:]):
                     _add_segment(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, paths[i, a], paths[i, b], (*colours[i], 1.0))
@@ -573,9 +577,11 @@ def _child_main(job_path: str) -> None:
 
     t0 = time.perf_counter()
     frames = []
+    k_png = int(round(float(s["frame_at"]) * (nframes - 1)))
+    png_only = set(job["files"]) <= {"png"} and not job["return_frames"]  # one frame is enough
     with mujoco.Renderer(m, h, w) as renderer:
         scene = renderer.scene
-        for k in range(nframes):
+        for k in ([k_png] if png_only else range(nframes)):
             for i, qp in enumerate(qpos):
                 datas[i].qpos[:] = qp[k]
                 mujoco.mj_kinematics(m, datas[i])
@@ -603,6 +609,7 @@ def _child_main(job_path: str) -> None:
                 img = np.concatenate(tiles, axis=1)
             frames.append(img)
     frames = np.stack(frames)
+    draw_s = time.perf_counter() - t0
     files = {}
     fps = float(s["fps"])
     if "mp4" in job["files"]:
@@ -621,22 +628,32 @@ def _child_main(job_path: str) -> None:
                 writer.close()
         files["mp4"] = str(path)
     if "gif" in job["files"]:
-        import imageio.v3 as iio3
+        import imageio_ffmpeg
 
         path = Path(job["files"]["gif"])
-        with atomic_write(path) as tmp:
-            iio3.imwrite(tmp, frames, extension=".gif", duration=1000.0 / fps, loop=0)
+        with atomic_write(path) as tmp:  # ffmpeg's GIF encoder with one palette made for the clip
+            writer = imageio_ffmpeg.write_frames(
+                str(tmp), (frames.shape[2], frames.shape[1]), fps=fps, codec="gif", pix_fmt_out="pal8",
+                macro_block_size=1, ffmpeg_log_level="error",
+                output_params=["-f", "gif", "-loop", "0", "-filter_complex",
+                               "split[a][b];[a]palettegen=stats_mode=diff[p];[b][p]paletteuse=dither=bayer"])
+            writer.send(None)
+            try:
+                for f in frames:
+                    writer.send(np.ascontiguousarray(f))
+            finally:
+                writer.close()
         files["gif"] = str(path)
     if "png" in job["files"]:
         import imageio.v3 as iio3
 
         path = Path(job["files"]["png"])
         with atomic_write(path) as tmp:
-            iio3.imwrite(tmp, frames[int(round(float(s["frame_at"]) * (nframes - 1)))], extension=".png")
+            iio3.imwrite(tmp, frames[0 if png_only else k_png], extension=".png")
         files["png"] = str(path)
     render_s = time.perf_counter() - t0
     if job["return_frames"]:
         np.save(job_path.parent / "frames.npy", frames)
     (job_path.parent / "result.json").write_text(json.dumps({
-        "files": files, "render_s": render_s, "num_frames": int(nframes), "width": int(frames.shape[2]),
+        "files": files, "render_s": render_s, "draw_s": draw_s, "encode_s": render_s - draw_s, "num_frames": int(nframes), "width": int(frames.shape[2]),
         "height": int(frames.shape[1])}))

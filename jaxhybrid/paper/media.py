@@ -52,7 +52,7 @@ def write_run_media(out_dir, robot, motions: Mapping[str, np.ndarray], goal, dt:
 
     Returns:
         A JSON-ready dict. Rendered: ``available`` True, ``files`` (name -> path), ``render_s``
-        (rendering + encoding, apart from any optimisation), ``wall_s`` (with the render process'
+        (rendering + encoding, apart from any optimisation; its parts ``draw_s`` and ``encode_s``), ``wall_s`` (with the render process'
         start), ``frames``, ``fps``, ``width``, ``height``, ``backend``. Not rendered: ``available``
         False and ``reason``; ``files`` then holds the 3-D figure only.
     """
@@ -80,6 +80,7 @@ def write_run_media(out_dir, robot, motions: Mapping[str, np.ndarray], goal, dt:
     files.update({p.name: str(p) for p in res.files.values()})
     say(f"[media] rendered {res.num_frames} frames ({res.width} x {res.height}, {res.fps:g} fps, {res.backend}) "
         f"in {res.render_s:.1f} s: {', '.join(sorted(files))}")
-    return {"available": True, "files": files, "render_s": res.render_s, "wall_s": time.perf_counter() - t0,
+    return {"available": True, "files": files, "render_s": res.render_s, "draw_s": res.draw_s,
+            "encode_s": res.encode_s, "wall_s": time.perf_counter() - t0,
             "frames": res.num_frames, "fps": res.fps, "width": res.width, "height": res.height,
             "backend": res.backend, "layout": settings.layout, "motions": list(motions)}
