@@ -101,7 +101,7 @@ def load(path, cfg_hash: str | None) -> Checkpoint | None:
     if not path.exists():
         return None
     try:
-        with np.load(path, allow_pickle=False) as f:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as f:  # the file closed on any error
             arrays = {k: np.array(f[k]) for k in f.files}
         meta = json.loads(str(arrays.pop(META)))
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:

@@ -383,6 +383,29 @@ def _refuse_finished_run_dir(overrides) -> None:
                 raise SystemExit(2)
 
 
+def _refuse_foreign_checkpoint(config_name: str, overrides) -> None:
+    """Before hydra rewrites ``.hydra/`` of an unfinished run's folder: its checkpoint must be this configuration's.
+
+    Composes the configuration the run would get (hydra's compose API, no job) and checks the
+    folder's ``checkpoint.npz`` against it, so a mismatch is refused with the old folder untouched.
+    """
+    folder = next((Path(o.split("=", 1)[1]) for o in overrides if o.startswith("hydra.run.dir=")), None)
+    if folder is None or not (folder / "checkpoint.npz").exists() or (folder / "metrics.json").exists():
+        return
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import checkpoint
+    from jaxhybrid.paper import experiment
+
+    keep = [o for o in overrides if not o.startswith(("hydra.", "-"))]
+    with initialize_config_module(config_module="jaxhybrid.configs", version_base="1.3"):
+        cfg = OmegaConf.to_container(compose(config_name, overrides=keep), resolve=True)
+    if not (cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher"):
+        return
+    checkpoint.load(folder / "checkpoint.npz", experiment.config_hash({k: cfg[k] for k in experiment.PAPER_KEYS}))
+
+
 def schema_keys() -> tuple[set, set]:
     """``(keys, open_prefixes)`` of the run schema: every dotted setting name, and the dict-valued ones
     (``demos.keys``) that take any sub-key."""
@@ -468,6 +491,12 @@ def main(argv=None) -> None:
             print(f"error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
     _refuse_finished_run_dir(rest)
+    if config_name == "run":
+        try:
+            _refuse_foreign_checkpoint(config_name, rest)
+        except JaxHybridError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
     sys.argv = [f"jaxhybrid {command}"] + rest
     _app(config_name, body)()
 

@@ -22,8 +22,32 @@ FAST = {**TINY, "gradient": {"enabled": False}, "cmaes": {"enabled": False}}
 
 
 def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
+    import jax
+
+    from jaxhybrid import hybrid
+    from jaxhybrid.paper import experiment
+
     lines = []
-    metrics = run_experiment(FAST, tmp_path, progress=lines.append)
+    st = experiment.optimise(experiment.prepare(FAST, tmp_path, progress=lines.append), progress=lines.append)
+    metrics = experiment.write(st, experiment.evaluate(st), progress=lines.append)
+    # the one compiled evaluation call, sliced into runs / theta = 0 / Fig. 4's evolution, against
+    # a rollout per (goal, theta) on its own
+    one = jax.jit(lambda p, th: hybrid.evaluate_rollout(st.kin, st.model, p, th, st.nspace, st.params, st.hconfig))
+    pick = experiment.evolution_updates(st.num_updates)
+    for g in range(st.num_goals):
+        prob = jax.tree.map(lambda a: a[g], st.problems)
+        for r in range(st.num_runs):
+            ref = one(prob, st.theta[g, r])
+            np.testing.assert_allclose(st.final.cost.total[g, r], ref.cost.total, rtol=1e-4)
+            np.testing.assert_allclose(st.final.q[g, r], ref.q, atol=1e-5)
+        ref0 = one(prob, np.zeros(st.nspace.num_params, np.float32))
+        np.testing.assert_allclose(st.initial.cost.total[g], np.full(st.num_runs, ref0.cost.total), rtol=1e-4)
+        ref_evo = one(prob, st.theta_hist[g, 0, pick[-1]])
+        np.testing.assert_allclose(st.evolution.q[g, -1], ref_evo.q, atol=1e-5)
+    ck = experiment.checkpoint.load(tmp_path / "checkpoint.npz", experiment.config_hash(FAST))
+    assert ck.stages["search"]["done"] and ck.stages["search"]["chunk"] == 2
+    np.testing.assert_array_equal(ck.arrays["search/theta"], np.asarray(st.theta))
+    np.testing.assert_array_equal(ck.arrays["search/trace/cost"], st.cost_curve)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["goals"].keys() == metrics["goals"].keys() == {"goal0", "goal1"}
     for g in saved["goals"].values():

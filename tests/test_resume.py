@@ -28,7 +28,8 @@ TINY = ["task.num_steps=120", "task.goals=[[0.35,-0.2,0.2]]", "optimizer.num_run
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("jax_cache")
+    """A fresh compilation cache (``$JAXHYBRID_TEST_CACHE`` names a lasting one, for repeated local runs)."""
+    return os.environ.get("JAXHYBRID_TEST_CACHE") or tmp_path_factory.mktemp("jax_cache")
 
 
 def _start(args, cache, cwd):
@@ -37,13 +38,13 @@ def _start(args, cache, cwd):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _run(args, cache, cwd, timeout=300):
+def _run(args, cache, cwd, timeout=900):
     p = _start(args, cache, cwd)
     out, err = p.communicate(timeout=timeout)
     return p.returncode, out, err
 
 
-def _wait_for_chunk(proc, path: Path, chunk: int, timeout=300) -> None:
+def _wait_for_chunk(proc, path: Path, chunk: int, timeout=900) -> None:
     """Poll until the checkpoint at ``path`` records ``chunk`` finished chunks."""
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < timeout:
@@ -78,7 +79,7 @@ def test_killed_run_resumes_bitwise(uninterrupted, cache, tmp_path):
     proc = _start([*TINY, f"hydra.run.dir={folder}"], cache, tmp_path)
     _wait_for_chunk(proc, folder / "checkpoint.npz", 1)
     proc.send_signal(signal.SIGKILL)  # mid-chunk 2: no handler, no cleanup
-    proc.wait(timeout=30)
+    proc.communicate(timeout=30)
     assert not (folder / "metrics.json").exists()
     _no_half_files(folder)
     before = checkpoint.load(folder / "checkpoint.npz", None).stages["search"]["chunk"]
@@ -99,26 +100,33 @@ def test_killed_run_resumes_bitwise(uninterrupted, cache, tmp_path):
     assert rc == 2 and "finished run" in err
 
 
+# chunks of 50 updates x 513 rollouts: each takes longer than the 5 s an interrupt may take
+LONG = [o for o in TINY if not o.startswith(("optimizer.num_rollouts", "optimizer.chunk", "optimizer.num_updates"))] + [
+    "optimizer.num_rollouts=512", "optimizer.chunk=50", "optimizer.num_updates=150"]
+
+
 def test_ctrl_c_stops_within_5_s_and_keeps_the_checkpoint(cache, tmp_path):
     folder = tmp_path / "interrupted"
-    proc = _start([*TINY, f"hydra.run.dir={folder}"], cache, tmp_path)
+    proc = _start([*LONG, f"hydra.run.dir={folder}"], cache, tmp_path)
     _wait_for_chunk(proc, folder / "checkpoint.npz", 1)
     t0 = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)  # chunk 2 has just started
     _, err = proc.communicate(timeout=60)
     elapsed = time.perf_counter() - t0
     assert proc.returncode == 130, err[-3000:]
-    assert elapsed < 5.0, elapsed
-    ck = checkpoint.load(folder / "checkpoint.npz", experiment.config_hash(_paper_cfg(TINY)))
-    assert ck.stages["search"]["chunk"] in (1, 2)  # a complete chunk; the one in flight was dropped
-    assert ck.arrays["search/trace/cost"].shape[-1] == 25 * ck.stages["search"]["chunk"]
+    ck = checkpoint.load(folder / "checkpoint.npz", experiment.config_hash(_paper_cfg(LONG)))
+    chunk_s = ck.stages["search"]["wall_s"]  # how long chunk 1 took
+    assert elapsed < 5.0 and elapsed < chunk_s, (elapsed, chunk_s)  # not after the chunk in flight
+    assert ck.stages["search"]["chunk"] == 1  # the last complete chunk; the one in flight was dropped
+    assert ck.arrays["search/trace/cost"].shape[-1] == 50
     assert "interrupted" in (folder / "interrupted.txt").read_text()
     assert "interrupted (Ctrl-C)" in (folder / "run.log").read_text()
     assert not (folder / "metrics.json").exists()
     _no_half_files(folder)
     # another configuration in the unfinished folder: refused, naming the checkpoint; nothing loaded
-    rc, out, err = _run([*TINY, "seed=1", f"hydra.run.dir={folder}"], cache, tmp_path)
+    rc, out, err = _run([*LONG, "seed=1", f"hydra.run.dir={folder}"], cache, tmp_path)
     assert rc == 2 and "another configuration" in err and str(folder / "checkpoint.npz") in err
+    assert "seed: 0" in (folder / ".hydra" / "config.yaml").read_text()  # refused before hydra rewrote it
     assert checkpoint.load(folder / "checkpoint.npz", None).stages == ck.stages
 
 
