@@ -209,7 +209,8 @@ def hand_path_3d_figure(path, paths, goal=None, demos_x=None, title="", *, colou
     Args:
         path: output PNG.
         paths: label -> (N, 3) hand path [m] (e.g. hybrid, theta0, teacher); a circle marks the
-            start, a square the end.
+            start, a square the end; each path is drawn thinner than the one before, so a path
+            that another retraces (same IK path, other null-space motion) stays visible.
         goal: (3,) Cartesian goal [m] (a gold star), or None.
         demos_x: optional (M, N, 3) demonstrated hand paths (thin grey).
         colours: optional list of colours, one per path (default: the video's colours).
@@ -224,7 +225,8 @@ def hand_path_3d_figure(path, paths, goal=None, demos_x=None, title="", *, colou
     for i, (label, p) in enumerate(paths.items()):
         p = np.asarray(p)
         colour = colours[i] if colours is not None else MOTION_COLOURS[i % len(MOTION_COLOURS)]
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, lw=2, label=label)
+        lw = max(3.6 - 0.9 * i, 1.2)  # earlier paths wider: a path another one retraces stays visible
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, lw=lw, label=label)
         ax.scatter(*p[0], color=colour, marker="o", s=25)
         ax.scatter(*p[-1], color=colour, marker="s", s=25)
         pts.append(p)
