@@ -12,7 +12,8 @@ over a flattened combination axis K instead of one compile (or one hydra job) pe
   caller vmaps and jits it;
 * :func:`run_sweep` is the eager shell: one compile, then the combination axis in chunks of
   ``batch_size`` (the last chunk padded, so every chunk runs the same compiled function);
-* :func:`sweep_command` is ``jaxhybrid sweep``: it writes ``results.csv`` and ``results.json``.
+* :func:`sweep_command` is ``jaxhybrid sweep``: it writes ``results.csv`` and ``results.json``, then
+  a short ``metrics.json`` (timing, the lowest-cost row) whose presence marks the job finished.
 
 The D floor ``rho`` enters the model through the regularised step precisions
 (:func:`jaxhybrid.costs.step_precisions`), which only depend on the fitted joint pDMP: one fit
@@ -147,6 +148,19 @@ def sweep_axes(cfg: dict) -> dict[str, list]:
     Raises:
         InvalidInputError: naming the setting (``sweep.c``, ...) for a value of the wrong type or
         range, or ``sweep.goals`` when neither it nor ``task.goals`` holds a goal.
+
+    Examples:
+        >>> from jaxhybrid.config import defaults
+        >>> cfg = defaults()
+        >>> cfg["sweep"] = {"c": [1, 3], "seeds": [0, 1, 2]}
+        >>> axes = sweep_axes(cfg)
+        >>> axes["c"], axes["d_floor"], len(axes["goals"]), len(combinations(axes))
+        ([1.0, 3.0], [0.01], 2, 12)
+        >>> cfg["sweep"] = {"c": "3"}
+        >>> sweep_axes(cfg)
+        Traceback (most recent call last):
+        ...
+        jaxhybrid.errors.InvalidInputError: sweep.c: must be a list of values (e.g. sweep.c=[1,3]), got '3'
     """
     sw = dict(cfg.get("sweep") or {})
     known = set(AXES) | {"batch_size"}
@@ -433,6 +447,11 @@ def sweep_command(cfg: dict, out_dir: str, progress: Callable[[str], None] = log
     with atomic_write(out / "results.json") as tmp:
         tmp.write_text(json.dumps(result, indent=2, default=float))
     best = min(rows, key=lambda r: r["final_cost"] if math.isfinite(r["final_cost"]) else math.inf)
+    # last: its presence marks a finished job (a re-run multirun over the same sweep dir skips it)
+    summary = {"format": FORMAT + "-summary", "results": "results.json", "timing": result["timing"],
+               "combinations": len(rows), "lowest_final_cost": best}
+    with atomic_write(out / "metrics.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2, default=float))
     progress(f"[sweep] written {out / 'results.json'}: {num} combinations, compile {timing.compile_s:.1f} s, "
              f"run {timing.run_s:.1f} s; lowest final cost {best['final_cost']:.4g} at c={best['c']:g} "
              f"sigma_eps={best['sigma_eps']:g} d_floor={best['d_floor']:g} seed={best['seed']}")

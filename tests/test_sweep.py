@@ -134,6 +134,8 @@ def test_sweep_command_writes_one_row_per_combination(planar_cfg, tmp_path):
     lines = (tmp_path / "results.csv").read_text().splitlines()
     assert len(lines) == 7 and lines[0].startswith("combination,c,sigma_eps")
     assert res["rows"] == rows
+    summary = json.loads((tmp_path / "metrics.json").read_text())  # marks the job finished
+    assert summary["combinations"] == 6 and summary["lowest_final_cost"]["final_cost"] == min(r["final_cost"] for r in rows)
     for r in rows:
         assert r["goal_error_mm"] < 1.0 and r["final_cost"] <= r["initial_cost"] * 1.5
         assert 1.0 <= r["ess_last"] <= 4.0

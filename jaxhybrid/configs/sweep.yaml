@@ -27,7 +27,7 @@ hydra:
     dir: outputs/sweep/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
-    subdir: ${hydra.job.num}
+    subdir: ${cfg_hash:}   # as jaxhybrid run: a re-run with the same sweep.dir skips finished jobs
   job:
     name: sweep   # the log file: <run folder>/sweep.log
     chdir: false
