@@ -9,6 +9,7 @@ works here (see ``jaxhybrid.render.render_status``).
 from __future__ import annotations
 
 import json
+import logging
 import re
 import subprocess
 
@@ -80,6 +81,8 @@ def test_coman_visuals_leave_kinematics_and_mass_unchanged():
     fk = jax.jit(jax.vmap(kin.fk))(jnp.asarray(qs, jnp.float32))
     ref = np.stack([a[0] for a in _kinematics(bare, site, qposes)])
     np.testing.assert_allclose(np.asarray(fk), ref, atol=5e-5)
+    # the documented start of the hand (README "Frames": (0.300, -0.230, 0.031) from q_start) holds
+    np.testing.assert_allclose(robot.reference_fk_and_jacobian(robot.q_start)[0], [0.300, -0.230, 0.031], atol=1e-3)
     pos, jac = robot.reference_fk_and_jacobian(qs[0])
     np.testing.assert_allclose(jac, _kinematics(bare, site, qposes[:1])[0][2][:, list(robot.dof_adr)], atol=1e-12)
 
@@ -149,7 +152,7 @@ def test_settings_and_motions_are_validated():
         render.render_motion("/nonexistent", robot, {"a": np.zeros((5, 2))}, 0.1)
 
 
-def test_without_gl_warns_and_says_why(tmp_path, monkeypatch):
+def test_without_gl_warns_and_says_why(tmp_path, monkeypatch, caplog):
     monkeypatch.setattr(render, "render_status", lambda backend=None: render.RenderStatus(False, None, "no GL (test)"))
     robot = load_robot(_TINY_XML, ee="tip")
     with pytest.warns(render.RenderWarning, match="no GL"):
@@ -159,9 +162,10 @@ def test_without_gl_warns_and_says_why(tmp_path, monkeypatch):
 
     from jaxhybrid.paper import media
 
-    with pytest.warns(render.RenderWarning):
+    with caplog.at_level(logging.WARNING, logger="jaxhybrid"):
         out = media.write_run_media(tmp_path, robot, {"a": np.zeros((5, 3))}, [0.2, 0.0, 0.4], 0.1)
-    assert out["available"] is False and out["reason"] == "no GL (test)"
+    assert out["available"] is False and out["reason"] == "no GL (test)"  # no Python warning (errors here)
+    assert any("no GL (test)" in r.getMessage() and r.levelno == logging.WARNING for r in caplog.records)
     assert (tmp_path / "fig_hand_path_3d.png").stat().st_size > 0  # matplotlib only
 
 

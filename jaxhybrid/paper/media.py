@@ -2,13 +2,16 @@
 
 :func:`write_run_media` is what the experiment calls after its figures. Rendering needs a working
 offscreen OpenGL (EGL or OSMesa, see :func:`jaxhybrid.render.render_status`); without one it
-warns, says why in its result and still writes the 3-D figure (matplotlib only).
+logs a warning (logger ``jaxhybrid.render``, so it reaches hydra's ``run.log``), says why in
+its result and still writes the 3-D figure (matplotlib only); it raises no Python warning, so a
+run (or a test under ``filterwarnings = error``) goes on unaffected.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+import warnings
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -17,7 +20,7 @@ import numpy as np
 
 from jaxhybrid import _validate
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.render import RenderSettings, render_motion
+from jaxhybrid.render import RenderSettings, RenderWarning, render_motion
 
 logger = logging.getLogger("jaxhybrid.paper.media")
 
@@ -68,7 +71,9 @@ def write_run_media(out_dir, robot, motions: Mapping[str, np.ndarray], goal, dt:
     settings = RenderSettings() if settings is None else settings
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    res = render_motion(out, robot, motions, dt, goal, settings=settings, name="motion")
+    with warnings.catch_warnings():  # a run without GL logs a warning (run.log) and goes on
+        warnings.simplefilter("ignore", RenderWarning)
+        res = render_motion(out, robot, motions, dt, goal, settings=settings, name="motion")
     paths = {label: hand_paths(robot, q) for label, q in motions.items()}
     fig = plots.hand_path_3d_figure(out / "fig_hand_path_3d.png", paths, goal=goal, demos_x=demos_x,
                                     title=f"{robot.name}: hand paths")
