@@ -1,0 +1,118 @@
+"""6-D (pose) batched IK pass against the position-only fast path, same process, COMAN and the Sawyer.
+
+For each robot: H rollouts (default 32) x N steps (default 700) of ``pose_ik.pose_ik_pass_batch``
+(orientation goal, ``orientation_weight`` 0.5) and of ``ik.ik_pass_batch`` (position only) on the
+same path, ConstantVelocity null space, float32. Compile time (``lower().compile()``) is reported
+separately; the run time is the median of ``--runs`` runs after one warm-up run. The ratio
+pose / position per rollout-step is the issue's "within 2x" target.
+
+    python experiments/benchmarks/bench_pose_ik.py --H 32 --steps 700 --runs 7
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a clone without installing
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxhybrid import ik, pose_ik
+from jaxhybrid import quaternion as qt
+from jaxhybrid.datasets import sawyer_robot
+from jaxhybrid.demo_files import atomic_write
+from jaxhybrid.nullspace import ConstantVelocity
+from jaxhybrid.paper.coman import coman
+from jaxhybrid.pose_kinematics import pose_kinematics
+
+
+def _median_time(fn, runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def _problem(robot, pkin, num_steps: int):
+    """A reachable pose path: 8 cm of hand motion and a 20-degree turn from the start posture."""
+    q0 = np.asarray(robot.q_start, dtype=np.float32)
+    p0, quat0 = (np.asarray(a, dtype=np.float64) for a in pkin.fk_pose(jnp.asarray(q0)))
+    path = ik.straight_path(p0, p0 + np.array([0.04, -0.04, 0.06]), num_steps)
+    s = np.linspace(0.0, 1.0, num_steps)[:, None]
+    turn = np.array([0.2, -0.15, 0.25]) * np.radians(20.0) / np.linalg.norm([0.2, -0.15, 0.25])
+    quats = np.asarray(qt.quat_multiply(qt.quat_exp(s * turn), quat0))
+    phase = np.exp(-4.0 * np.linspace(0.0, 1.0, num_steps))
+    return q0, path.astype(np.float32), quats.astype(np.float32), phase.astype(np.float32)
+
+
+def bench_robot(name, robot, num_rollouts, num_steps, runs):
+    kin = robot.chain()
+    pkin = pose_kinematics(robot, kin)
+    q0, path, quats, phase = _problem(robot, pkin, num_steps)
+    ns = ConstantVelocity(robot.num_dofs)
+    dt = 7.0 / (num_steps - 1)
+    thetas = jnp.asarray(np.random.default_rng(0).normal(scale=0.05, size=(num_rollouts, robot.num_dofs)), jnp.float32)
+    ik_params, pose_params = ik.make_ik_params(), pose_ik.make_pose_ik_params()
+
+    # kin / pkin closed over (constants fold at trace time), as the library recommends
+    def position(th):
+        return ik.ik_pass_batch(kin, q0, path, th, ns, phase, dt, ik_params).final_error
+
+    def pose(th):
+        r = pose_ik.pose_ik_pass_batch(pkin, q0, path, quats, th, ns, phase, dt, pose_params)
+        return r.final_error, r.final_angle_error
+
+    out = {}
+    for label, fn in (("position_only", position), ("pose_6d", pose)):
+        t = time.perf_counter()
+        compiled = jax.jit(fn).lower(thetas).compile()
+        compile_s = time.perf_counter() - t
+        jax.block_until_ready(compiled(thetas))  # warm-up
+        run_s = _median_time(lambda: compiled(thetas), runs)
+        res = compiled(thetas)
+        out[label] = dict(compile_s=compile_s, run_s=run_s,
+                          us_per_rollout_step=run_s / (num_rollouts * (num_steps - 1)) * 1e6,
+                          max_final_error_m=float(jnp.max(res[0] if isinstance(res, tuple) else res)))
+        if label == "pose_6d":
+            out[label]["max_final_angle_error_deg"] = float(np.degrees(jnp.max(res[1])))
+    out["ratio_pose_over_position"] = out["pose_6d"]["us_per_rollout_step"] / out["position_only"]["us_per_rollout_step"]
+    out["num_dofs"] = robot.num_dofs
+    print(f"{name}: position {out['position_only']['us_per_rollout_step']:.3f} us, pose "
+          f"{out['pose_6d']['us_per_rollout_step']:.3f} us per rollout-step (ratio {out['ratio_pose_over_position']:.2f}); "
+          f"compile {out['position_only']['compile_s']:.1f} s / {out['pose_6d']['compile_s']:.1f} s", flush=True)
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--H", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=700)
+    parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--robots", nargs="+", default=["coman", "sawyer"])
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_pose_ik.json"))
+    args = parser.parse_args(argv)
+    makers = {"coman": coman, "sawyer": sawyer_robot}
+    result = dict(H=args.H, steps=args.steps, runs=args.runs, dtype="float32",
+                  device=str(jax.devices()[0]), platform=platform.platform(), processor=platform.processor(),
+                  cpu_count=os.cpu_count(), jax=jax.__version__,
+                  load_average_at_start=list(os.getloadavg()), robots={})
+    for name in args.robots:
+        result["robots"][name] = bench_robot(name, makers[name](), args.H, args.steps, args.runs)
+    result["load_average_at_end"] = list(os.getloadavg())
+    with atomic_write(args.out) as tmp:
+        Path(tmp).write_text(json.dumps(result, indent=2) + "\n")
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
