@@ -169,6 +169,15 @@ def test_without_gl_warns_and_says_why(tmp_path, monkeypatch, caplog):
     assert (tmp_path / "fig_hand_path_3d.png").stat().st_size > 0  # matplotlib only
 
 
+def test_a_failing_backend_is_reported_with_its_error():
+    # a real failure in the probe's child process: MuJoCo refuses an unknown MUJOCO_GL value
+    st = render._probe.__wrapped__("no-such-gl")
+    assert not st.available and st.backend == "no-such-gl"
+    assert st.reason.startswith("MUJOCO_GL=no-such-gl:") and "MUJOCO_GL" in st.reason[len("MUJOCO_GL=no-such-gl:"):]
+    with pytest.raises(InvalidInputError, match="backend"):
+        render.render_status("glx")
+
+
 def _status_or_skip():
     st = render.render_status()
     if not st.available:
