@@ -271,7 +271,7 @@ def figure(path: Path, rows: list[dict], metric: str, against: str) -> None:
         ax.set_xticks(range(len(cats)), cats, rotation=20)
     ax.set_xlabel(against)
     ax.set_ylabel(metric)
-    ax.set_title(f"{metric} against {against} (dots: jobs; line: mean)")
+    ax.set_title(f"{metric} against {against} (dots: jobs or combinations; line: mean)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
