@@ -96,7 +96,7 @@ def test_general_pipeline_metrics(tmp_path):
         m = {"goals": [[0.5, 0.0, 0.3], [0.4, 0.1, 0.3]], "methods": {
             name: {"cost": [1.0 + num, 2.0 + num], "goal_error_mm": [0.1, 0.2], "joint_rms_to_demo_mean_deg": [3.0, 4.0 + k],
                    "wall_s_with_compile": 5.0 + k} for k, name in enumerate(method_set)}}
-        _job(root, str(num), [f"robot=sawyer", f"kinematics={['chain', 'mjx'][num]}"], m)
+        _job(root, str(num), ["robot=sawyer", f"kinematics={['chain', 'mjx'][num]}"], m)
     rows, settings, failed = collect.collect(root)
     assert settings == ["kinematics"] and not failed
     assert len(rows) == 2 * 2 * 2
