@@ -52,6 +52,9 @@ from jaxhybrid.pose_kinematics import PoseKinematics, fk_pose_jacobian_lists
 from jaxhybrid.quaternion import check_quaternion, matrix_entries_to_quat, quat_log_entries, quat_multiply_entries
 
 _TINY = 1e-30
+#: The inverse iteration for sigma_min runs on J J^T + ((_SHIFT_FRACTION * epsilon)^2 + 16 eps tr) I
+#: (eps: the float type's machine epsilon), which stays factorisable at an exact singularity.
+_SHIFT_FRACTION = 1e-3
 
 
 class NoNullSpaceWarning(JaxHybridWarning):
@@ -193,16 +196,20 @@ def _gram_filled(rows, params):
     return out
 
 
-def _min_eig_estimate(gram, u, num_iter: int):
-    """Inverse iteration from ``u``: (Rayleigh-quotient estimate of the smallest eigenvalue, new u)."""
-    low = _cholesky(gram)
+def _min_eig_estimate(gram, u, num_iter: int, shift):
+    """Inverse iteration from ``u``: (Rayleigh-quotient estimate of the smallest eigenvalue, new u).
+
+    The iteration runs on ``gram + shift I`` (same eigenvectors; keeps the factorisation finite at
+    an exact singularity, where float32 pivots would underflow), the quotient on ``gram`` itself.
+    """
     n = len(u)
+    low = _cholesky([[gram[i][j] + shift if i == j else gram[i][j] for j in range(n)] for i in range(n)])
     for _ in range(num_iter):
         z = _cho_solve(low, u)
         inv_norm = jax.lax.rsqrt(jnp.maximum(_lsum([x * x for x in z]), _TINY))
         u = [x * inv_norm for x in z]
     au = [_lsum([gram[i][j] * u[j] for j in range(n)]) for i in range(n)]
-    return jnp.maximum(_lsum([a * b for a, b in zip(au, u)]), 0.0), u, low
+    return jnp.maximum(_lsum([a * b for a, b in zip(au, u)]), 0.0), u
 
 
 def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int = 2):
@@ -227,7 +234,10 @@ def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int =
     dot = lambda a, b: _lsum([x * y for x, y in zip(a, b)])  # noqa: E731
     w = [r[k] - dot(rows[k], vdt) for k in range(6)]
     gram = _gram_filled(rows, params)
-    eig, u, low = _min_eig_estimate(gram, u, num_power_iter)
+    trace = _lsum([gram[i][i] for i in range(6)])
+    eps = float(jnp.finfo(jnp.result_type(trace)).eps)
+    shift = (_SHIFT_FRACTION * params.singular_threshold) ** 2 + 16.0 * eps * trace
+    eig, u = _min_eig_estimate(gram, u, num_power_iter, shift)
     sigma = jnp.sqrt(jnp.maximum(eig, _TINY))
     ratio = sigma / params.singular_threshold
     lam2 = jnp.where(sigma < params.singular_threshold, (1.0 - ratio * ratio) * params.damping ** 2, 0.0)

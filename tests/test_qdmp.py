@@ -15,6 +15,11 @@ from jaxhybrid.pdmp import fit_prob_dmp
 NUM_STEPS = 120
 TAU = 2.0
 
+# one compile per signature instead of many eager dispatches (the tests stay fast on 2 cores)
+_rollout = jax.jit(qdmp.pose_rollout, static_argnames="endpoint_exact")
+_mean_rollout = jax.jit(qdmp.mean_pose_rollout, static_argnames="endpoint_exact")
+_forcing = jax.jit(qdmp.pose_forcing)
+
 
 @pytest.fixture
 def x64():
@@ -60,12 +65,12 @@ def test_demo_reproduced_with_its_own_forcing(x64):
     pos, quats = _demos(3)
     params = _params()
     for m in range(3):
-        f = qdmp.pose_forcing(params, jnp.asarray(pos[m]), jnp.asarray(quats[m]))
-        path = qdmp.pose_rollout(params, f, pos[m, 0], quats[m, 0], pos[m, -1], quats[m, -1], endpoint_exact=False)
+        f = _forcing(params, jnp.asarray(pos[m]), jnp.asarray(quats[m]))
+        path = _rollout(params, f, pos[m, 0], quats[m, 0], pos[m, -1], quats[m, -1], endpoint_exact=False)
         assert float(jnp.max(qt.quat_angle(path.quat, quats[m]))) < 1e-6
         np.testing.assert_allclose(path.position, pos[m], atol=1e-9)
         # the endpoint-exact attractor equals the goal for a demo's own forcing
-        exact = qdmp.pose_rollout(params, f, pos[m, 0], quats[m, 0], pos[m, -1], quats[m, -1])
+        exact = _rollout(params, f, pos[m, 0], quats[m, 0], pos[m, -1], quats[m, -1])
         assert float(jnp.max(qt.quat_angle(exact.quat, quats[m]))) < 1e-6
 
 
@@ -73,7 +78,7 @@ def test_forcing_matches_numpy_reference(x64):
     """The rotational forcing equals an independent NumPy loop on SciPy's rotation vectors."""
     pos, quats = _demos(1)
     params = _params()
-    f = np.asarray(qdmp.pose_forcing(params, jnp.asarray(pos[0]), jnp.asarray(quats[0])))
+    f = np.asarray(_forcing(params, jnp.asarray(pos[0]), jnp.asarray(quats[0])))
     rot = Rotation.from_quat(quats[0], scalar_first=True)
     y = np.concatenate([pos[0], (rot * rot[-1].inv()).as_rotvec()], axis=1)
     dt, tau, kp, kv = TAU / (NUM_STEPS - 1), TAU, 400.0, 40.0
@@ -94,7 +99,7 @@ def test_new_goal_orientation_is_reached(x64):
     goal_q = (Rotation.from_rotvec([0.4, -0.3, 0.2]) * Rotation.from_quat(quats[0, -1], scalar_first=True))
     goal_q = goal_q.as_quat(scalar_first=True)
     goal_p = pos[0, -1] + np.array([0.05, 0.03, -0.04])
-    path = qdmp.mean_pose_rollout(pdmp, pos[0, 0], quats[0, 0], goal_p, goal_q)
+    path = _mean_rollout(pdmp, pos[0, 0], quats[0, 0], goal_p, goal_q)
     assert np.degrees(float(qt.quat_angle(path.quat[-1], goal_q))) < 0.1
     assert float(jnp.linalg.norm(path.position[-1] - goal_p)) < 1e-6
     assert np.degrees(float(qt.quat_angle(path.quat[0], quats[0, 0]))) < 1e-9
@@ -107,11 +112,11 @@ def test_goals_q_and_minus_q_give_the_same_motion(x64):
     pos, quats = _demos(3)
     pdmp, _ = qdmp.fit_prob_pose_dmp_checked(_params(), pos, quats, 3, quat_order="wxyz")
     goal = Rotation.from_rotvec([0.2, 0.5, -0.1]).as_quat(scalar_first=True)
-    a = qdmp.mean_pose_rollout(pdmp, pos[0, 0], quats[0, 0], pos[0, -1], goal)
-    b = qdmp.mean_pose_rollout(pdmp, pos[0, 0], quats[0, 0], pos[0, -1], -goal)
+    a = _mean_rollout(pdmp, pos[0, 0], quats[0, 0], pos[0, -1], goal)
+    b = _mean_rollout(pdmp, pos[0, 0], quats[0, 0], pos[0, -1], -goal)
     np.testing.assert_allclose(a.quat, b.quat, atol=1e-12)
     np.testing.assert_allclose(a.position, b.position, atol=1e-12)
-    c = qdmp.mean_pose_rollout(pdmp, pos[0, 0], -quats[0, 0], pos[0, -1], goal)  # start sign flipped too
+    c = _mean_rollout(pdmp, pos[0, 0], -quats[0, 0], pos[0, -1], goal)  # start sign flipped too
     np.testing.assert_allclose(qt.quat_angle(a.quat, c.quat), 0.0, atol=1e-7)
 
 
@@ -122,7 +127,7 @@ def test_state_stays_unit_norm_without_renormalising(x64):
     # a long rollout with a large forcing: many exp-map products
     forcing = jnp.tile(pdmp.forcing_mean, (20, 1)) * 3.0
     long_params = params._replace(tau=params.tau * 20)
-    path = qdmp.pose_rollout(long_params, forcing, pos[0, 0], quats[0, 0], pos[0, -1], quats[1, -1])
+    path = _rollout(long_params, forcing, pos[0, 0], quats[0, 0], pos[0, -1], quats[1, -1])
     norms = jnp.linalg.norm(path.quat, axis=-1)
     assert float(jnp.max(jnp.abs(norms - 1.0))) < 1e-9
 
@@ -131,10 +136,10 @@ def test_joint_gmm_is_the_position_pdmp_on_pose_coordinates(x64):
     """The fit reuses pdmp.fit_prob_dmp: same result as fitting it on SciPy-computed (x, rotvec) data."""
     pos, quats = _demos(4)
     params = _params()
-    pdmp, _ = qdmp.fit_prob_pose_dmp(params, jnp.asarray(pos), jnp.asarray(quats), 3)
+    pdmp, _ = jax.jit(qdmp.fit_prob_pose_dmp, static_argnums=3)(params, jnp.asarray(pos), jnp.asarray(quats), 3)
     rots = [Rotation.from_quat(q, scalar_first=True) for q in quats]
     data = np.stack([np.concatenate([p, (r * r[-1].inv()).as_rotvec()], axis=1) for p, r in zip(pos, rots)])
-    ref, _ = fit_prob_dmp(params, jnp.asarray(data), 3)
+    ref, _ = jax.jit(fit_prob_dmp, static_argnums=2)(params, jnp.asarray(data), 3)
     assert pdmp.gmm.means.shape == (3, 7)
     np.testing.assert_allclose(pdmp.gmm.means, ref.gmm.means, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(pdmp.forcing_cov, ref.forcing_cov, rtol=1e-5, atol=1e-6)
@@ -146,8 +151,8 @@ def test_joint_gmm_is_the_position_pdmp_on_pose_coordinates(x64):
 def test_path_covariance_matches_monte_carlo(x64):
     pos, quats = _demos(4)
     params = _params()
-    pdmp, _ = qdmp.fit_prob_pose_dmp(params, jnp.asarray(pos), jnp.asarray(quats), 3)
-    cov = qdmp.pose_path_covariance(pdmp)
+    pdmp, _ = qdmp.fit_prob_pose_dmp_checked(params, pos, quats, 3, quat_order="wxyz")
+    cov = jax.jit(qdmp.pose_path_covariance)(pdmp)
     assert cov.shape == (NUM_STEPS, 6, 6)
     # Monte Carlo: independent per-step forcing samples through the plain Euler rollout
     num = 4000
@@ -156,7 +161,7 @@ def test_path_covariance_matches_monte_carlo(x64):
     forcings = pdmp.forcing_mean[None] + jnp.einsum("nij,mnj->mni", chol, noise)
     y0 = jnp.asarray(qdmp.pose_coordinates(jnp.asarray(pos[:1]), jnp.asarray(quats[:1]))[0, 0])
     goal = jnp.zeros(6)
-    trajs = jax.vmap(lambda f: rollout(params, y0, goal, f).position)(forcings)
+    trajs = jax.jit(jax.vmap(lambda f: rollout(params, y0, goal, f).position))(forcings)
     for n in (30, 60, NUM_STEPS - 1):
         emp = np.cov(np.asarray(trajs[:, n]).T)
         scale = np.sqrt(np.outer(np.diag(emp), np.diag(emp)))
@@ -166,10 +171,10 @@ def test_path_covariance_matches_monte_carlo(x64):
 def test_jit_and_vmap_match_plain():
     pos, quats = _demos(2)
     params = make_dmp_params(6, tau=TAU, dt=TAU / (NUM_STEPS - 1))
-    f = qdmp.pose_forcing(params, jnp.asarray(pos[0], jnp.float32), jnp.asarray(quats[0], jnp.float32))
+    f = _forcing(params, jnp.asarray(pos[0], jnp.float32), jnp.asarray(quats[0], jnp.float32))
     goals = jnp.asarray(quats[:, -1], jnp.float32)
     run = lambda g: qdmp.pose_rollout(params, f, pos[0, 0], quats[0, 0], pos[0, -1], g).quat  # noqa: E731
-    plain = np.stack([run(g) for g in goals])
+    plain = np.stack([jax.jit(run)(g) for g in goals])  # one goal at a time, no vmap
     np.testing.assert_allclose(jax.jit(jax.vmap(run))(goals), plain, atol=1e-5)
     assert float(jnp.max(qt.quat_angle(plain[:, -1], goals))) < np.radians(0.1)  # float32 too
 

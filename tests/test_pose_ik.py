@@ -1,0 +1,229 @@
+"""Pose kinematics against MuJoCo C; the 6-D null-space IK against NumPy and against jaxhybrid.ik."""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxhybrid import ik, pose_ik
+from jaxhybrid import quaternion as qt
+from jaxhybrid.datasets import SAWYER_EE, sawyer_file, sawyer_robot
+from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor
+from jaxhybrid.paper.coman import coman
+from jaxhybrid.pose_kinematics import pose_kinematics, reference_pose_and_jacobian
+from jaxhybrid.robot import load_robot, planar_arm
+
+
+@pytest.fixture
+def x64():
+    """float64 for the test, restored afterwards."""
+    with jax.enable_x64(True):
+        yield
+
+
+def _check_against_mujoco(robot, num=30, tol=1e-9):
+    pkin = pose_kinematics(robot)
+    qs = robot.random_q(np.random.default_rng(1), num)
+    ref = [reference_pose_and_jacobian(robot, q) for q in qs]
+    pos, rot, jac = jax.jit(jax.vmap(pkin.fk_pose_and_jacobian))(jnp.asarray(qs))
+    np.testing.assert_allclose(pos, np.array([r[0] for r in ref]), atol=tol)
+    np.testing.assert_allclose(rot, np.array([r[1] for r in ref]), atol=tol)
+    np.testing.assert_allclose(jac, np.array([r[2] for r in ref]), atol=tol)
+    # the quaternion of the hand against MuJoCo's mju_mat2Quat of site_xmat / xmat
+    import mujoco
+    quats = jax.jit(jax.vmap(lambda q: pkin.fk_pose(q)[1]))(jnp.asarray(qs))
+    for (_, mat, _), quat in zip(ref, quats):
+        mq = np.zeros(4)
+        mujoco.mju_mat2Quat(mq, mat.reshape(-1))
+        assert float(qt.quat_angle(quat, mq)) < 10 * tol
+        assert float(quat[0]) >= 0
+    # position and position rows: the same numbers as the chain backend
+    kin = robot.chain()
+    p_chain, j_chain = jax.vmap(kin.fk_and_jacobian)(jnp.asarray(qs))
+    same = 1e-12 if pos.dtype == jnp.float64 else 1e-6
+    np.testing.assert_allclose(pos, p_chain, atol=same)
+    np.testing.assert_allclose(jac[:, :3], j_chain, atol=same)
+
+
+def test_pose_kinematics_matches_mujoco_c(x64):
+    for robot in (coman(), sawyer_robot()):  # site ee (COMAN), body ee (Sawyer URDF right_hand)
+        _check_against_mujoco(robot)
+
+
+def test_pose_kinematics_matches_mujoco_c_float32():
+    _check_against_mujoco(coman(), num=10, tol=5e-5)
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa14"])
+def test_pose_kinematics_matches_mujoco_c_menagerie(shared_data, x64, name):
+    files = {"panda": "menagerie-panda-kinematic/panda_nohand_kinematic.xml",
+             "iiwa14": "menagerie-iiwa14-kinematic/iiwa14_kinematic.xml"}
+    path = shared_data / files[name]
+    if not path.exists():
+        pytest.skip(f"{path} is not present")
+    _check_against_mujoco(load_robot(path, ee="attachment_site"))
+
+
+def _coman_problem(num_steps=120):
+    robot = coman()
+    kin = robot.chain()
+    pkin = pose_kinematics(robot, kin)
+    q0 = jnp.asarray(robot.q_start)
+    p0, quat0 = pkin.fk_pose(q0)
+    path = jnp.asarray(ik.straight_path(np.asarray(p0), np.asarray(p0) + np.array([0.04, -0.03, 0.06]), num_steps))
+    s = jnp.linspace(0.0, 1.0, num_steps)[:, None]
+    goal_q = qt.quat_multiply(qt.quat_exp(jnp.array([0.25, -0.2, 0.3])), quat0)
+    quats = qt.quat_multiply(qt.quat_exp(s * qt.quat_error(goal_q, quat0)[None]), quat0[None])
+    phase = jnp.exp(-4.0 * jnp.linspace(0.0, 1.0, num_steps))
+    return robot, kin, pkin, q0, path, quats, phase, 7.0 / (num_steps - 1)
+
+
+def test_orientation_weight_zero_equals_position_only_ik_pass(x64):
+    """The 6-D pass at w = 0 is jaxhybrid.ik.ik_pass (the 3-row fast path): the two cannot drift apart."""
+    robot, kin, pkin, q0, path, quats, phase, dt = _coman_problem()
+    ns = ConstantVelocity(robot.num_dofs)
+    theta = jnp.asarray(np.random.default_rng(0).normal(scale=0.1, size=robot.num_dofs))
+    for feedback in (True,):
+        ref = jax.jit(lambda th: ik.ik_pass(kin, q0, path, th, ns, phase, dt, ik.make_ik_params(), feedback=feedback))(theta)
+        got = jax.jit(lambda th: pose_ik.pose_ik_pass(pkin, q0, path, quats, th, ns, phase, dt,
+                                                      pose_ik.make_pose_ik_params(orientation_weight=0.0),
+                                                      pose_ik.PoseIKConfig(feedback=feedback)))(theta)
+        np.testing.assert_allclose(got.q, ref.q, atol=1e-10)
+        np.testing.assert_allclose(got.final_error, ref.final_error, atol=1e-12)
+        np.testing.assert_allclose(got.max_error, ref.max_error, atol=1e-12)
+        np.testing.assert_allclose(got.max_limit_violation, ref.max_limit_violation, atol=1e-12)
+        np.testing.assert_allclose(got.min_sigma, ref.min_sigma, rtol=1e-4)  # estimate vs closed form
+        assert float(got.min_sigma) >= float(ref.min_sigma) * (1 - 1e-9)
+
+
+def test_pose_goal_is_reached_and_sigma_estimate(x64):
+    robot, kin, pkin, q0, path, quats, phase, dt = _coman_problem()
+    ns = PostureAttractor(robot.num_dofs, 1.0, tuple(robot.q_start))
+    theta = jnp.full(robot.num_dofs, 0.05)
+    params = pose_ik.make_pose_ik_params()
+    res = jax.jit(lambda th: pose_ik.pose_ik_pass(pkin, q0, path, quats, th, ns, phase, dt, params))(theta)
+    assert float(res.final_error) < 1e-3
+    assert np.degrees(float(res.final_angle_error)) < 0.5
+    assert np.degrees(float(res.max_angle_error)) < 1.0
+    # independent check of the hand pose at q_final (MuJoCo C)
+    pos, mat, _ = reference_pose_and_jacobian(robot, np.asarray(res.q_final))
+    np.testing.assert_allclose(res.ee_final, pos, atol=1e-9)
+    ref_q = np.zeros(4)
+    import mujoco
+    mujoco.mju_mat2Quat(ref_q, mat.reshape(-1))
+    assert np.degrees(float(qt.quat_angle(quats[-1], ref_q))) < 0.5
+    # min_sigma against numpy eigvalsh of the weighted Jacobian along the trajectory
+    w = float(params.orientation_weight)
+    exact = []
+    for q in np.asarray(res.q[:-1]):
+        jac = np.asarray(pkin.pose_jacobian(jnp.asarray(q))).copy()
+        jac[3:] *= w
+        exact.append(np.sqrt(np.linalg.eigvalsh(jac @ jac.T)[0]))
+    assert float(res.min_sigma) >= min(exact) * (1 - 1e-9)
+    np.testing.assert_allclose(res.min_sigma, min(exact), rtol=3e-3)  # warm-started estimate, 2 iterations
+
+
+def test_dls_step_against_numpy_near_a_singularity(x64):
+    """One damped step against the NumPy formula (eigvalsh for sigma_min, explicit inverse)."""
+    rng = np.random.default_rng(3)
+    u, _, vt = np.linalg.svd(rng.normal(size=(6, 7)))
+    params = pose_ik.make_pose_ik_params(damping=0.05, singular_threshold=0.04)
+    for smallest in (0.02, 0.2):
+        sing = np.array([1.0, 0.8, 0.6, 0.5, 0.3, smallest])
+        jac = u @ np.diag(sing) @ vt[:6]
+        r, v = rng.normal(size=6) * 0.01, rng.normal(size=7)
+        rows = [[jnp.asarray(jac[k, i]) for i in range(7)] for k in range(6)]
+        u0 = [jnp.asarray(1.0 / np.sqrt(6.0))] * 6
+        dq, sigma, lam2, _ = pose_ik.pose_dls_step(rows, [jnp.asarray(x) for x in r], [jnp.asarray(x) for x in v],
+                                                   0.1, params, u0, num_power_iter=30)
+        sig = np.sqrt(np.linalg.eigvalsh(jac @ jac.T)[0])
+        np.testing.assert_allclose(sigma, sig, rtol=1e-8)
+        lam2_ref = (1 - (sig / 0.04) ** 2) * 0.05**2 if sig < 0.04 else 0.0
+        np.testing.assert_allclose(lam2, lam2_ref, atol=1e-12)
+        pinv = jac.T @ np.linalg.inv(jac @ jac.T + lam2_ref * np.eye(6))
+        ref = pinv @ r + (np.eye(7) - pinv @ jac) @ v * 0.1
+        np.testing.assert_allclose(np.array([float(x) for x in dq]), ref, atol=1e-12)
+        assert (lam2_ref > 0) == (smallest < 0.04)
+
+
+def test_batch_equals_vmap_and_plain():
+    robot, kin, pkin, q0, path, quats, phase, dt = _coman_problem(60)
+    ns = ConstantVelocity(robot.num_dofs)
+    thetas = jnp.asarray(np.random.default_rng(1).normal(scale=0.1, size=(5, robot.num_dofs)), jnp.float32)
+    params = pose_ik.make_pose_ik_params()
+    batch = jax.jit(lambda th: pose_ik.pose_ik_pass_batch(pkin, q0, path, quats, th, ns, phase, dt, params))(thetas)
+    single = jax.jit(jax.vmap(lambda th: pose_ik.pose_ik_pass(pkin, q0, path, quats, th, ns, phase, dt, params,
+                                                             store_trajectory=False)))(thetas)
+    for field in ("q_final", "ee_final", "final_error", "final_angle_error", "max_angle_error", "min_sigma"):
+        np.testing.assert_allclose(getattr(batch, field), getattr(single, field), atol=2e-5, rtol=1e-4)
+    # per-rollout paths and orientations (H, N, .) give the same as the shared ones
+    tiled = jax.jit(lambda th: pose_ik.pose_ik_pass_batch(pkin, jnp.tile(q0[None], (5, 1)), jnp.tile(path[None], (5, 1, 1)),
+                                                          jnp.tile(quats[None], (5, 1, 1)), th, ns, phase, dt, params))(thetas)
+    np.testing.assert_allclose(tiled.q_final, batch.q_final, atol=1e-6)
+
+
+def test_orientation_goal_needs_six_dofs():
+    arm = planar_arm(3)
+    pkin = pose_kinematics(arm)
+    n = 5
+    args = (np.asarray(arm.q_start), np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)), np.zeros(3),
+            ConstantVelocity(3), np.ones(n), 0.1)
+    with pytest.raises(InvalidInputError, match="kin: an orientation goal needs at least 6 DoF.*has 3"):
+        pose_ik.pose_ik_pass_checked(pkin, *args, quat_order="wxyz")
+    with pytest.raises(InvalidInputError, match="at least 6 DoF"):
+        pose_ik.pose_ik_pass(pkin, *args[:-1], args[-1], pose_ik.make_pose_ik_params())
+
+
+def test_six_dofs_warn_that_no_null_space_is_left():
+    joints = [f"right_j{i}" for i in range(6)]
+    q_bent = np.asarray(sawyer_robot().q_start)  # the demos' start posture (the limits' middle is singular)
+    robot = load_robot(sawyer_file("sawyer_kinematic.urdf"), ee=SAWYER_EE, joints=joints, held={"right_j6": 0.0},
+                       q_start=q_bent[:6])
+    pkin = pose_kinematics(robot)
+    q0 = np.asarray(robot.q_start)
+    p0, quat0 = (np.asarray(a) for a in pkin.fk_pose(jnp.asarray(q0)))
+    n = 4
+    with pytest.warns(pose_ik.NoNullSpaceWarning, match="no null space left"):
+        res = pose_ik.pose_ik_pass_checked(pkin, q0, np.tile(p0, (n, 1)), np.tile(quat0, (n, 1)), np.zeros(6),
+                                           ConstantVelocity(6), np.ones(n), 0.1, quat_order="wxyz")
+    assert float(res.final_error) < 1e-4
+    # 7 DoF: no warning
+    full = sawyer_robot()
+    pk7 = pose_kinematics(full)
+    p7, quat7 = (np.asarray(a) for a in pk7.fk_pose(jnp.asarray(full.q_start)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pose_ik.check_pose_ik_inputs(pk7, full.q_start, np.tile(p7, (n, 1)), np.tile(quat7, (n, 1)), np.zeros(7),
+                                     ConstantVelocity(7), np.ones(n), 0.1, quat_order="wxyz")
+
+
+def test_bad_pose_inputs_name_the_field():
+    robot = sawyer_robot()
+    pkin = pose_kinematics(robot)
+    n = 4
+    good = dict(q0=robot.q_start, path=np.zeros((n, 3)), quats=np.tile([1.0, 0, 0, 0], (n, 1)), theta=np.zeros(7),
+                nullspace=ConstantVelocity(7), phase=np.ones(n), dt=0.1)
+
+    def check(match, order="wxyz", **change):
+        args = {**good, **change}
+        with pytest.raises(InvalidInputError, match=match):
+            pose_ik.check_pose_ik_inputs(pkin, *args.values(), quat_order=order)
+
+    check("quats.order", order=None)
+    check("quats.order", order="auto")
+    check("quats: .*not unit length", quats=np.tile([1.0, 0, 0, 0.01], (n, 1)))
+    check("quats: .*NaN", quats=np.tile([np.nan, 0, 0, 1.0], (n, 1)))
+    check("quats: .*4 components", quats=np.zeros((n, 3)))
+    check("quats: expected shape", quats=np.tile([1.0, 0, 0, 0], (n + 1, 1)))
+    check("q0: expected shape", q0=np.zeros(6))
+    check("path: .*NaN", path=np.full((n, 3), np.nan))
+    check("theta: expected shape", theta=np.zeros(3))
+    with pytest.raises(InvalidInputError, match="kin: expected a PoseKinematics"):
+        pose_ik.check_pose_ik_inputs(robot.chain(), *good.values(), quat_order="wxyz")
+    with pytest.raises(InvalidInputError, match="orientation_weight"):
+        pose_ik.make_pose_ik_params(orientation_weight=-1.0)
+    with pytest.raises(InvalidInputError, match="num_power_iter"):
+        pose_ik.PoseIKConfig(num_power_iter=0)
