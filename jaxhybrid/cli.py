@@ -454,7 +454,9 @@ def check_override_keys(overrides) -> None:
         close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.6)
         if not close:
             close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.4)
-        hint = f"; did you mean {' or '.join(close)}?" if close else ""
+        hint = f"; did you mean {close[0]}?" if close else ""
+        if len(close) > 1:
+            hint += f" (also close: {', '.join(close[1:])})"
         raise InvalidInputError(key, f"unknown setting (override {o!r}){hint}")
 
 

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -16,8 +17,11 @@ TINY = ["robot=custom", "robot.name=planar", "robot.start=demos", "demos=files",
         "optimizer.num_updates=2", "optimizer.num_rollouts=4", "cost.num_components=2", "figures=false"]
 
 
+_CACHE = os.environ.get("JAXHYBRID_TEST_CACHE") or tempfile.mkdtemp(prefix="jaxhybrid_cli_cache_")  # not ~/.cache
+
+
 def _jaxhybrid(args, cwd, timeout=600):
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR=_CACHE)
     return subprocess.run([sys.executable, "-m", "jaxhybrid.cli", *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=timeout)
 
