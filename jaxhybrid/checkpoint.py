@@ -15,7 +15,7 @@ Examples:
     >>> from jaxhybrid import checkpoint
     >>> h = checkpoint.config_hash({"seed": 0})
     >>> path = Path(tempfile.mkdtemp()) / "checkpoint.npz"
-    >>> checkpoint.save(path, h, {"search/theta": np.zeros(3)}, {"search": {"chunk": 1}})
+    >>> _ = checkpoint.save(path, h, {"search/theta": np.zeros(3)}, {"search": {"chunk": 1}})
     >>> ck = checkpoint.load(path, h)
     >>> ck.stages["search"]["chunk"], ck.arrays["search/theta"].shape
     (1, (3,))
