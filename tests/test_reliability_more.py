@@ -59,8 +59,11 @@ def test_unreachable_goal_is_flagged_warned_and_reports_the_limit_violation(plan
     beyond = np.maximum(np.maximum(lo - res.q, res.q - hi), 0.0)
     np.testing.assert_allclose(res.limit_violation, beyond.max(), rtol=1e-5, atol=1e-7)
     assert int(res.num_beyond_limits) == int(np.sum(np.any(beyond > 0, axis=1)))
-    if beyond.max() > 0:
-        assert "beyond their limits" in str(record[0].message)
+    # the symptom: IK towards a goal 2 m out of reach winds the joints far past +-2.6 rad (measured: up
+    # to ~74 rad beyond); that is now a number in the result and in the warning
+    assert float(res.limit_violation) > 1.0 and int(res.num_beyond_limits) > 0
+    assert f"up to {float(res.limit_violation):.3g} rad beyond their limits in {int(res.num_beyond_limits)} samples" \
+        in str(record[0].message)
     # the error in the message is the result's
     assert f"{float(res.goal_error) * 1e3:.3f} mm" in str(record[0].message)
 
