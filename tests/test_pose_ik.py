@@ -28,21 +28,23 @@ def _check_against_mujoco(robot, num=30, tol=1e-9):
     pkin = pose_kinematics(robot)
     qs = robot.random_q(np.random.default_rng(1), num)
     ref = [reference_pose_and_jacobian(robot, q) for q in qs]
-    pos, rot, jac = jax.jit(jax.vmap(pkin.fk_pose_and_jacobian))(jnp.asarray(qs))
+    kin = robot.chain()
+
+    def everything(q):  # one compile per robot: pose, Jacobian, quaternion and the chain backend's numbers
+        return pkin.fk_pose_and_jacobian(q) + (pkin.fk_pose(q)[1],) + kin.fk_and_jacobian(q)
+
+    pos, rot, jac, quats, p_chain, j_chain = jax.jit(jax.vmap(everything))(jnp.asarray(qs))
     np.testing.assert_allclose(pos, np.array([r[0] for r in ref]), atol=tol)
     np.testing.assert_allclose(rot, np.array([r[1] for r in ref]), atol=tol)
     np.testing.assert_allclose(jac, np.array([r[2] for r in ref]), atol=tol)
     # the quaternion of the hand against MuJoCo's mju_mat2Quat of site_xmat / xmat
     import mujoco
-    quats = jax.jit(jax.vmap(lambda q: pkin.fk_pose(q)[1]))(jnp.asarray(qs))
     for (_, mat, _), quat in zip(ref, quats):
         mq = np.zeros(4)
         mujoco.mju_mat2Quat(mq, mat.reshape(-1))
         assert float(qt.quat_angle(quat, mq)) < 10 * tol
         assert float(quat[0]) >= 0
     # position and position rows: the same numbers as the chain backend
-    kin = robot.chain()
-    p_chain, j_chain = jax.vmap(kin.fk_and_jacobian)(jnp.asarray(qs))
     same = 1e-12 if pos.dtype == jnp.float64 else 1e-6
     np.testing.assert_allclose(pos, p_chain, atol=same)
     np.testing.assert_allclose(jac[:, :3], j_chain, atol=same)
@@ -150,18 +152,30 @@ def test_dls_step_against_numpy_near_a_singularity(x64):
 
 
 def test_batch_equals_vmap_and_plain():
-    robot, kin, pkin, q0, path, quats, phase, dt = _coman_problem(60)
+    robot = sawyer_robot()
+    pkin = pose_kinematics(robot)
+    q0 = jnp.asarray(robot.q_start, jnp.float32)
+    p0, quat0 = pkin.fk_pose(q0)
+    num_steps = 30
+    path = jnp.asarray(ik.straight_path(np.asarray(p0), np.asarray(p0) + np.array([0.03, 0.02, -0.03]), num_steps),
+                       jnp.float32)
+    s = jnp.linspace(0.0, 1.0, num_steps)[:, None]
+    quats = qt.quat_multiply(qt.quat_exp(s * jnp.array([0.1, 0.2, -0.1])[None]), quat0[None])
+    phase, dt = jnp.exp(-4.0 * s[:, 0]), 0.05
     ns = ConstantVelocity(robot.num_dofs)
-    thetas = jnp.asarray(np.random.default_rng(1).normal(scale=0.1, size=(5, robot.num_dofs)), jnp.float32)
+    thetas = jnp.asarray(np.random.default_rng(1).normal(scale=0.1, size=(3, robot.num_dofs)), jnp.float32)
     params = pose_ik.make_pose_ik_params()
     batch = jax.jit(lambda th: pose_ik.pose_ik_pass_batch(pkin, q0, path, quats, th, ns, phase, dt, params))(thetas)
     single = jax.jit(jax.vmap(lambda th: pose_ik.pose_ik_pass(pkin, q0, path, quats, th, ns, phase, dt, params,
                                                              store_trajectory=False)))(thetas)
-    for field in ("q_final", "ee_final", "final_error", "final_angle_error", "max_angle_error", "min_sigma"):
+    for field in ("q_final", "ee_final", "quat_final", "final_error", "final_angle_error", "max_angle_error",
+                  "min_sigma", "max_limit_violation"):
         np.testing.assert_allclose(getattr(batch, field), getattr(single, field), atol=2e-5, rtol=1e-4)
-    # per-rollout paths and orientations (H, N, .) give the same as the shared ones
-    tiled = jax.jit(lambda th: pose_ik.pose_ik_pass_batch(pkin, jnp.tile(q0[None], (5, 1)), jnp.tile(path[None], (5, 1, 1)),
-                                                          jnp.tile(quats[None], (5, 1, 1)), th, ns, phase, dt, params))(thetas)
+    assert float(jnp.max(batch.final_error)) < 1e-3 and np.degrees(float(jnp.max(batch.final_angle_error))) < 0.5
+    # per-rollout start, paths and orientations (H, ., .) give the same as the shared ones
+    tile = lambda a: jnp.tile(a[None], (3,) + (1,) * a.ndim)  # noqa: E731
+    tiled = jax.jit(lambda th: pose_ik.pose_ik_pass_batch(pkin, tile(q0), tile(path), tile(quats), th, ns, phase, dt,
+                                                          params))(thetas)
     np.testing.assert_allclose(tiled.q_final, batch.q_final, atol=1e-6)
 
 
