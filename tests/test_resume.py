@@ -71,6 +71,9 @@ def uninterrupted(cache, tmp_path_factory):
     d = tmp_path_factory.mktemp("whole")
     rc, out, err = _run([*TINY, f"hydra.run.dir={d / 'run'}"], cache, d)
     assert rc == 0, err[-3000:]
+    log = (d / "run" / "run.log").read_text()  # quiet=true: nothing on the console, everything in the log
+    assert "[search] update 75/75" in log and "compiling search ..." in log and "settings:" in log
+    assert "[search]" not in out + err and "search:" not in err
     return d / "run"
 
 
