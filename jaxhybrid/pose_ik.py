@@ -103,7 +103,7 @@ class PoseIKConfig:
         feedback: closed-loop residuals (default) or eq. 6's open-loop increments.
     """
 
-    num_power_iter: int = 2
+    num_power_iter: int = 1
     feedback: bool = True
 
     def __post_init__(self):
@@ -212,7 +212,7 @@ def _min_eig_estimate(gram, u, num_iter: int, shift):
     return jnp.maximum(_lsum([a * b for a, b in zip(au, u)]), 0.0), u
 
 
-def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int = 2):
+def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int = 1):
     """One damped least-squares step of the weighted 6-row task on per-joint entries.
 
     ``dq = v dt + J_W^+ (r_W - J_W v dt)`` (:math:`= J_W^+ r_W + (I - J_W^+ J_W) v\\,dt`).
