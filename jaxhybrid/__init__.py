@@ -23,7 +23,8 @@ from jaxhybrid.dmp import (
     phase,
     rollout,
 )
-from jaxhybrid.errors import InvalidInputError, JaxHybridError, ModelError, UnknownNameError
+from jaxhybrid.errors import (EmptyComponentWarning, GoalNotReachedWarning, InvalidInputError, JaxHybridError, ModelError,
+                              UnknownNameError)
 from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, log_likelihood
 from jaxhybrid.gmr import GMRResult, condition  # the function gmr stays in jaxhybrid.gmr (same name as the module)
 from jaxhybrid.gradient import run_gradient
@@ -57,7 +58,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DemoSource", "datasets", "evaluate", "leave_one_out", "load_demos", "save_hdf5",
-    "AdaptResult", "DataWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
+    "AdaptResult", "DataWarning", "EmptyComponentWarning", "GoalNotReachedWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
     "make_nullspace", "register_method", "registered_methods", "ReferenceTracking",
     "COMAN_GOALS", "COMAN_Q_START", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",
     "EMInfo", "GMM", "GMRResult", "HybridConfig", "HybridModel", "HybridParams", "HybridProblem", "IKParams",

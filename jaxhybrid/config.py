@@ -136,6 +136,7 @@ class RunConfig:
     kinematics: str = "chain"
     seed: int = 0
     figures: bool = True
+    media: bool = True  # the run's video (MP4/GIF, when offscreen GL works) and 3-D hand-path figure
     num_goals: int = 100  # random-goals only
     goal_seed: int = 0  # random-goals only
     quiet: bool = False  # no progress bars, and only warnings on the console (the run log keeps everything)

@@ -15,13 +15,14 @@ TINY = {
     "optimizer": {"num_runs": 2, "num_updates": 6, "num_rollouts": 4, "chunk": 3},
     "gradient": {"num_steps": 6},
     "cmaes": {"population": 4},
+    "media": False,  # the video has its own tests (test_render); here write_media is checked with a stand-in
 }
 # the gradient variant and CMA-ES have their own tests (test_search, test_hybrid); here they only
 # add compile time, so the end-to-end run leaves them out and the optimiser figure shows the search
 FAST = {**TINY, "gradient": {"enabled": False}, "cmaes": {"enabled": False}}
 
 
-def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
+def test_tiny_experiment_writes_figures_and_metrics(tmp_path, monkeypatch):
     import jax
 
     from jaxhybrid import hybrid
@@ -60,6 +61,24 @@ def test_tiny_experiment_writes_figures_and_metrics(tmp_path):
         assert (tmp_path / name).stat().st_size > 10_000
     assert any("[search]" in s for s in lines)
     assert not list(tmp_path.glob("*.tmp*"))
+    assert "media" not in saved  # media=False
+
+    # media=True: one call of write_run_media per goal with the hybrid's run 0, theta = 0 and the teacher
+    from jaxhybrid.paper import media
+
+    calls = []
+    monkeypatch.setattr(media, "write_run_media", lambda folder, robot, motions, goal, dt, **kw: calls.append(
+        (folder, motions, goal, dt, kw)) or {"available": False, "reason": "stand-in"})
+    got = experiment.write_media(st)
+    assert set(got) == {"goal0", "goal1"} and len(calls) == 2
+    for g, (folder, motions, goal, dt, kw) in enumerate(calls):
+        assert folder == tmp_path / f"media_goal{g}"
+        np.testing.assert_array_equal(motions["hybrid"], st.final.q[g, 0])
+        np.testing.assert_array_equal(motions["theta0"], st.base.q[g])
+        np.testing.assert_array_equal(motions["teacher"], st.truth_q[g])
+        np.testing.assert_array_equal(goal, np.asarray(st.goals[g]))
+        assert dt == pytest.approx(7.0 / 119)
+        assert kw["demos_x"].shape == np.asarray(st.demos.cartesian).shape
 
 
 def test_hydra_configs_compose_to_the_defaults():

@@ -78,7 +78,7 @@ def test_new_start_needs_no_refit_and_is_honoured(planar):
 
 def test_batched_adapt_matches_single(planar):
     robot, demos, policy = planar
-    goals = demos.cartesian[:2, -1] + 0.01
+    goals = demos.cartesian[:2, -1] + np.array([0.01, 0.01, 0.0])  # in the arm's plane: reachable
     key = jax.random.key(3)
     both = policy.adapt(goals, key, method="hybrid")
     keys = jax.random.split(key, 2)
@@ -99,7 +99,7 @@ def test_joint_prior_tracks_its_reference_in_the_null_space(planar):
 
 def test_save_load_adapt_is_bitwise(planar, tmp_path):
     robot, demos, policy = planar
-    goal = demos.cartesian[0, -1] + 0.01
+    goal = demos.cartesian[0, -1] + np.array([0.01, 0.01, 0.0])  # in the arm's plane: reachable
     path = policy.save(tmp_path / "p.npz")
     for loaded in (HybridPolicy.load(path), HybridPolicy.load(path, robot=robot)):
         for method in ("hybrid", "joint_prior"):

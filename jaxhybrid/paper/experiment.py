@@ -38,7 +38,9 @@ from jaxhybrid.paper.teacher import coman_teacher
 #: The schema's defaults (:class:`jaxhybrid.config.RunConfig`): the paper's hand-shake on COMAN.
 DEFAULTS = defaults()
 #: The settings the paper's experiment reads (the command line hands it only these).
-PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures")
+PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures", "media")
+#: Settings that change only what is drawn, not any result (left out of the checkpoint's hash).
+OUTPUT_ONLY_KEYS = ("figures", "media")
 #: The run folder's checkpoint (see :mod:`jaxhybrid.checkpoint`).
 CHECKPOINT = "checkpoint.npz"
 _log = logging.getLogger("jaxhybrid.experiment")
@@ -194,7 +196,7 @@ def config_hash(cfg: dict | None) -> str:
     figures switched on or off still finds its checkpoint.
     """
     full = merge(DEFAULTS, cfg)
-    return checkpoint.config_hash({k: full[k] for k in PAPER_KEYS if k != "figures"})
+    return checkpoint.config_hash({k: full[k] for k in PAPER_KEYS if k not in OUTPUT_ONLY_KEYS})
 
 
 def stage_functions(st: Stage) -> dict:
@@ -447,11 +449,33 @@ def write(st: Stage, metrics: dict, progress: Callable[[str], None] = _log.info)
                  theta_hist, nspace, params, hconfig, sconfig, grad_res, cma_res, evolution=getattr(st, "evolution", None))
         metrics["timing"]["figures"] = {"wall_s": time.perf_counter() - t0}
         progress(f"[figures] written into {out} ({time.perf_counter() - t0:.1f} s)")
+    if cfg.get("media"):
+        metrics["media"] = write_media(st, progress)
     # metrics.json last: its presence marks the run folder as finished
     metrics["total_wall_s"] = time.perf_counter() - t_start
     write_json_atomic(out / "metrics.json", metrics)
     progress(f"[metrics] written {out / 'metrics.json'} (total {metrics['total_wall_s']:.1f} s)")
     return metrics
+
+
+def write_media(st: Stage, progress: Callable[[str], None] = _log.info) -> dict:
+    """The video of run 0 of the hybrid, the theta = 0 baseline and the teacher for every goal, with
+    the goal marked, and the 3-D hand-path figure (:func:`jaxhybrid.paper.media.write_run_media`).
+
+    Without a working offscreen GL the video is skipped with a logged warning (the figure is still
+    written); rendering time is reported per goal apart from the optimisation's.
+    """
+    from jaxhybrid.paper import media
+
+    out = {}
+    for g in range(st.num_goals):
+        folder = st.out if st.num_goals == 1 else st.out / f"media_goal{g}"
+        motions = {"hybrid": np.asarray(st.final.q[g, 0]), "theta0": np.asarray(st.base.q[g]),
+                   "teacher": np.asarray(st.truth_q[g])}
+        out[f"goal{g}"] = media.write_run_media(folder, st.robot, motions, np.asarray(st.goals[g]),
+                                                float(st.model.joint.params.dt), demos_x=np.asarray(st.demos.cartesian),
+                                                progress=progress)
+    return out
 
 
 def run_experiment(cfg: dict | None = None, out_dir: str | Path = "outputs", progress: Callable[[str], None] = _log.info,
@@ -498,19 +522,24 @@ def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q,
             "data": data[:, idx], "means": np.asarray(pd.gmm.means)[:, idx],
             "covs": np.asarray(pd.gmm.covariances)[:, idx][:, :, idx], "phase": np.asarray(pd.phase),
             "gmr_mean": np.asarray(pd.forcing_mean)[:, dim], "gmr_std": np.sqrt(np.asarray(pd.forcing_cov)[:, dim, dim]),
-            "label": label})
+            "label": label, "time": float(pd.params.dt) * np.arange(np.asarray(pd.phase).shape[0])})
     plots.gmm_figure(out / "fig5_gmm_gmr.png", panels, title="GMM over (s, f) and GMR")
     curves = {f"goal {g}": cost_curve[g] for g in range(cost_curve.shape[0])}
     plots.cost_figure(out / "fig6_cost.png", curves, title="reward-weighted search: cost of the mean theta (mean +- std over runs)")
     for g in range(cost_curve.shape[0]):
         per_update = sconfig.num_rollouts + 1
         comp = {"policy search (eq. 15)": (np.arange(1, num_updates + 1) * per_update, cost_curve[g])}
+        notes = {"policy search (eq. 15)": f"H + 1 = {per_update} rollouts per update"}
         if grad_res:
-            comp["gradient (Adam)"] = (np.arange(1, num_updates + 1), np.asarray(grad_res[2].cost)[g][None])
+            g_cost = np.asarray(grad_res[2].cost)[g]
+            comp["gradient (Adam)"] = (2 * np.arange(1, g_cost.shape[-1] + 1), g_cost[None])
+            notes["gradient (Adam)"] = "2 per Adam step (1 forward + 1 backward pass of J)"
         if cma_res:
-            comp["CMA-ES (evosax)"] = (np.arange(1, num_updates + 1) * (int(cfg["cmaes"]["population"]) + 1),
-                                       np.asarray(cma_res[2].cost)[g][None])
-        plots.comparison_figure(out / f"fig_optimisers_goal{g}.png", comp, title=f"goal {g}: cost against evaluations")
+            e_cost = np.asarray(cma_res[2].cost)[g]
+            pop = int(cfg["cmaes"]["population"]) + 1
+            comp["CMA-ES (evosax)"] = (np.arange(1, e_cost.shape[-1] + 1) * pop, e_cost[None])
+            notes["CMA-ES (evosax)"] = f"population + 1 = {pop} rollouts per generation"
+        plots.comparison_figure(out / f"fig_optimisers_goal{g}.png", comp, notes=notes, title=f"goal {g}: cost against evaluations")
 
 
 def sample_reachable_goals(teacher, num: int, seed: int = 0, low=(0.12, -0.30, 0.05), high=(0.38, -0.10, 0.25)):
