@@ -71,8 +71,8 @@ class EMInfo(NamedTuple):
             ``reg=0`` on data with a constant column). EM stopped at that point and returned the
             last mixture whose covariances were positive-definite (the initial one if none was);
             ``log_likelihood`` is then that of the last good E-step, or NaN if there was none.
-        num_empty: () int32 number of components whose mass :math:`N w_k` ended below
-            :data:`EMPTY_MASS` samples (they explain no data; fewer components would do).
+        num_empty: () int32 number of components whose mass :math:`N w_k` (with sample weights:
+            :math:`w_k \\sum_n v_n`) ended below :data:`EMPTY_MASS` samples (they explain no data; fewer components would do).
     """
 
     log_likelihood: Array
@@ -155,47 +155,69 @@ def log_likelihood(gmm: GMM, x: Array) -> Array:
     return logsumexp(component_log_densities(gmm, x), axis=-1)
 
 
-def moments_from_responsibilities(x: Array, resp: Array, reg) -> GMM:
+def moments_from_responsibilities(x: Array, resp: Array, reg, weights: Array | None = None) -> GMM:
     """M-step: mixture parameters from (soft) assignments, as scikit-learn computes them.
 
     .. math::
-        n_k = \\sum_n r_{nk} + 10\\epsilon,\\quad w_k = n_k / \\sum_j n_j,\\quad
-        \\mu_k = \\frac{1}{n_k}\\sum_n r_{nk} x_n,\\quad
-        \\Sigma_k = \\frac{1}{n_k}\\sum_n r_{nk}(x_n-\\mu_k)(x_n-\\mu_k)^T + \\mathrm{reg}\\, I
+        n_k = \\sum_n v_n r_{nk} + 10\\epsilon,\\quad w_k = n_k / \\sum_j n_j,\\quad
+        \\mu_k = \\frac{1}{n_k}\\sum_n v_n r_{nk} x_n,\\quad
+        \\Sigma_k = \\frac{1}{n_k}\\sum_n v_n r_{nk}(x_n-\\mu_k)(x_n-\\mu_k)^T + \\mathrm{reg}\\, I
+
+    with per-sample weights :math:`v_n` (all one by default). An integer weight equals repeating the
+    sample that many times; a sample of weight 0 has no influence at all (its responsibilities, even
+    NaN ones, are masked out).
 
     Args:
         x: (N, D) samples.
         resp: (N, K) non-negative responsibilities (rows summing to one, or one-hot labels).
         reg: () non-negative regulariser added to every covariance diagonal.
+        weights: optional (N,) non-negative per-sample weights :math:`v_n`; ``None`` means all one.
 
     Returns:
         The mixture; finite even for a component with no mass (mean 0, covariance ``reg * I``).
     """
+    if weights is not None:  # a weight-0 row may hold anything (even NaN): keep it out of every sum
+        keep = weights > 0
+        resp = jnp.where(keep[:, None], resp * weights[:, None].astype(resp.dtype), 0.0)
+        x = jnp.where(keep[:, None], x, 0.0)
     nk = jnp.sum(resp, axis=0) + 10 * jnp.finfo(resp.dtype).eps
     means = (resp.T @ x) / nk[:, None]
     diff = x[None, :, :] - means[:, None, :]  # (K, N, D)
+    if weights is not None:
+        diff = jnp.where(keep[None, :, None], diff, 0.0)
     weighted = diff * resp.T[:, :, None]
     cov = jnp.einsum("knd,kne->kde", weighted, diff) / nk[:, None, None]
     cov = cov + reg * jnp.eye(x.shape[-1], dtype=x.dtype)[None]
     return GMM(weights=nk / jnp.sum(nk), means=means, covariances=cov)
 
 
-def em_step(gmm: GMM, x: Array, reg) -> tuple[GMM, Array]:
+def weighted_mean_log_likelihood(log_p: Array, weights: Array | None = None) -> Array:
+    """() :math:`\\sum_n v_n \\log p_n / \\sum_n v_n` (the plain mean when ``weights`` is ``None``);
+    weight-0 samples are masked out, so their ``log_p`` may be -inf or NaN."""
+    if weights is None:
+        return jnp.mean(log_p)
+    w = weights.astype(log_p.dtype)
+    return jnp.sum(jnp.where(w > 0, w * log_p, 0.0)) / jnp.sum(w)
+
+
+def em_step(gmm: GMM, x: Array, reg, weights: Array | None = None) -> tuple[GMM, Array]:
     """One EM iteration (E-step then M-step).
 
     Args:
         gmm: current mixture (K components, D dimensions).
         x: (N, D) samples.
         reg: () regulariser added to the covariance diagonals in the M-step.
+        weights: optional (N,) non-negative per-sample weights (see
+            :func:`moments_from_responsibilities`); ``None`` means all one.
 
     Returns:
-        ``(new_gmm, mean_log_likelihood)`` where the log-likelihood, (), is the mean over samples
-        under the *old* ``gmm`` (the scikit-learn convention).
+        ``(new_gmm, mean_log_likelihood)`` where the log-likelihood, (), is the (weighted) mean over
+        samples under the *old* ``gmm`` (the scikit-learn convention).
     """
     log_dens = component_log_densities(gmm, x)
     log_norm = logsumexp(log_dens, axis=-1, keepdims=True)
     resp = jnp.exp(log_dens - log_norm)
-    return moments_from_responsibilities(x, resp, reg), jnp.mean(log_norm)
+    return moments_from_responsibilities(x, resp, reg, weights), weighted_mean_log_likelihood(log_norm[:, 0], weights)
 
 
 class _EMState(NamedTuple):
@@ -213,7 +235,8 @@ def _is_regular(gmm: GMM) -> Array:
     return finite[0] & finite[1] & finite[2] & finite[3]
 
 
-def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tuple[GMM, EMInfo]:
+def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6,
+            weights: Array | None = None) -> tuple[GMM, EMInfo]:
     """Fit a mixture by EM from the given initial parameters (a ``lax.while_loop``).
 
     Stops after ``config.max_iter`` iterations or when the mean log-likelihood changes by less
@@ -225,6 +248,11 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tup
         init: initial mixture (K components), e.g. from :func:`init_kbins`.
         config: static iteration settings.
         reg: () covariance regulariser (traced, may be vmapped).
+        weights: optional (N,) non-negative per-sample weights (traced; ``None``: all one). Weight 2
+            is the sample twice, weight 0 removes it entirely, so data padded with weight-0 rows to
+            a fixed N fit exactly as the unpadded data, with one compile for every padded size. The
+            log-likelihood is then :math:`\\sum_n v_n \\log p(x_n) / \\sum_n v_n` and ``num_empty``
+            counts against the total weight :math:`\\sum_n v_n` instead of N.
 
     Returns:
         ``(gmm, info)``: the fitted mixture and an :class:`EMInfo`. When a covariance becomes
@@ -238,7 +266,7 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tup
         return (state.num_iter < config.max_iter) & ~state.converged & ~state.singular
 
     def body(state: _EMState):
-        new_gmm, ll = em_step(state.gmm, x, reg)
+        new_gmm, ll = em_step(state.gmm, x, reg, weights)
         bad = ~jnp.isfinite(ll) | ~_is_regular(new_gmm)
         converged = ~bad & (jnp.abs(ll - state.log_likelihood) < config.tol)
         keep = lambda new, old: jnp.where(bad, old, new)  # noqa: E731
@@ -252,7 +280,8 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6) -> tup
                           init_singular)
     final = lax.while_loop(cond, body, init_state)
     ll = jnp.where(jnp.isfinite(final.log_likelihood), final.log_likelihood, jnp.nan)
-    num_empty = jnp.sum(final.gmm.weights * x.shape[0] < EMPTY_MASS).astype(jnp.int32)
+    mass = x.shape[0] if weights is None else jnp.sum(weights.astype(dtype))
+    num_empty = jnp.sum(final.gmm.weights * mass < EMPTY_MASS).astype(jnp.int32)
     return final.gmm, EMInfo(ll, final.num_iter, final.converged, final.singular, num_empty)
 
 
@@ -284,17 +313,25 @@ def _check_counts(n: int, num_components: int) -> None:
         raise InvalidInputError("num_components", f"is {num_components}, more than the {n} samples of x")
 
 
-def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
+def init_kbins(x: Array, num_components: int, reg=1e-6, weights: Array | None = None) -> GMM:
     """Deterministic k-bins initialisation along the first column (the phase / time).
 
     The samples are sorted by ``x[:, 0]`` and split into ``num_components`` consecutive bins of
     equal size (sizes differ by at most one, as ``np.array_split``); each bin's sample moments give
     one component (weight = bin fraction, covariance + ``reg * I``).
 
+    With per-sample ``weights`` the bins hold equal *mass* instead: sample n covers the interval
+    :math:`[c_n, c_n + v_n)` of the sorted cumulative mass :math:`W = \\sum_n v_n`, bin k covers
+    :math:`[kq + \\min(k, r), (k+1)q + \\min(k+1, r))` with :math:`q = \\lfloor W/K \\rfloor`,
+    :math:`r = W - Kq` (``np.array_split`` for an integer W), and a sample joins each bin with the
+    mass they share. So integer weights equal repeated samples, weight-0 samples are ignored, and
+    0/1 weights give the unweighted bins of the weight-1 samples (W must be at least K then).
+
     Args:
         x: (N, D) samples.
         num_components: static K <= N.
         reg: () covariance regulariser.
+        weights: optional (N,) non-negative per-sample weights (traced); ``None`` means all one.
 
     Returns:
         The initial mixture.
@@ -303,6 +340,8 @@ def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
     num_components = integer("num_components", num_components, minimum=1)
     _check_counts(n, num_components)
     order = jnp.argsort(x[:, 0], stable=True)
+    if weights is not None:
+        return _init_kbins_weighted(x, num_components, reg, weights, order)
     # np.array_split: the first (n % K) bins get one sample more.
     sizes = np.full(num_components, n // num_components)
     sizes[: n % num_components] += 1
@@ -310,6 +349,23 @@ def init_kbins(x: Array, num_components: int, reg=1e-6) -> GMM:
     labels = jnp.zeros(n, jnp.int32).at[order].set(jnp.asarray(labels_sorted, jnp.int32))
     resp = jax.nn.one_hot(labels, num_components, dtype=x.dtype)
     return moments_from_responsibilities(x, resp, jnp.asarray(reg, x.dtype))
+
+
+def _init_kbins_weighted(x: Array, num_components: int, reg, weights: Array, order: Array) -> GMM:
+    """Equal-mass k-bins (see :func:`init_kbins`): (N, K) shared masses -> moments."""
+    w = jnp.where(weights > 0, weights.astype(x.dtype), 0.0)
+    w_sorted = w[order]
+    start_sorted = jnp.cumsum(w_sorted) - w_sorted  # c_n in sorted order
+    start = jnp.zeros_like(w).at[order].set(start_sorted)
+    total = jnp.sum(w)
+    q = jnp.floor(total / num_components)
+    r = total - num_components * q
+    k = jnp.arange(num_components + 1, dtype=x.dtype)
+    edges = k * q + jnp.minimum(k, r)  # (K + 1,), edges[K] = total
+    lo = jnp.maximum(start[:, None], edges[None, :-1])
+    hi = jnp.minimum((start + w)[:, None], edges[None, 1:])
+    mass = jnp.maximum(hi - lo, 0.0)  # (N, K) mass sample n shares with bin k
+    return moments_from_responsibilities(x, mass, jnp.asarray(reg, x.dtype), (w > 0).astype(x.dtype))
 
 
 def _sq_dists(x: Array, centers: Array) -> Array:

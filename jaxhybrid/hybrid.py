@@ -31,6 +31,7 @@ from jaxhybrid.gmm import EMConfig, EMInfo
 from jaxhybrid.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass_batch, make_ik_params
 from jaxhybrid.kinematics import ChainKinematics
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
+from jaxhybrid.pdmp import pad_demos as _pad_demos
 
 
 @dataclass(frozen=True)
@@ -129,7 +130,8 @@ def _default_dtype():
 
 
 def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upper, d_floor, *,
-                     num_components: int = 4, em_config: EMConfig = EMConfig()) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+                     num_components: int = 4, em_config: EMConfig = EMConfig(),
+                     demo_weights=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Pure core of :func:`fit_model` (jit with ``num_components``/``em_config`` static; vmappable).
 
     Args:
@@ -137,17 +139,33 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
         cart: (M, N, 3) Cartesian demonstrations; joints: (M, N, D) joint demonstrations.
         q_start: (D,) default start posture; x_start: (3,) its hand position.
         lower, upper: (D,) joint limits; d_floor: () relative floor of the step covariances.
+        demo_weights: optional (M,) weight of each demonstration (traced; ``None``: all one), used by
+            both GMM fits and the demonstrations' means; demos padded by
+            :func:`jaxhybrid.pdmp.pad_demos` with weight-0 copies fit exactly as the unpadded ones,
+            so one compile serves every M of a bucket.
 
     Folds of a leave-one-out evaluation stack as a leading axis of every array argument
     (``jax.vmap(fit_model_arrays, in_axes=(None, None, 0, 0, ...))``): all folds fit in one call.
     """
-    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart, num_components=num_components, em_config=em_config)
-    joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config)
-    model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor)
+    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart, num_components=num_components, em_config=em_config,
+                                       demo_weights=demo_weights)
+    joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config,
+                                         demo_weights=demo_weights)
+    model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor, demo_weights)
     return model, (cart_info, joint_info)
 
 
-def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor) -> HybridModel:
+def _demo_mean(a, demo_weights):
+    """Mean over the leading demo axis, weighted when ``demo_weights`` (M,) is given (weight 0: ignored)."""
+    if demo_weights is None:
+        return jnp.mean(a, axis=0)
+    w = jnp.asarray(demo_weights, a.dtype).reshape((-1,) + (1,) * (a.ndim - 1))
+    keep = w > 0
+    return jnp.sum(jnp.where(keep, w * a, 0.0), axis=0) / jnp.sum(jnp.where(keep, w, 0.0))
+
+
+def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor,
+              demo_weights=None) -> HybridModel:
     """The goal-independent precomputation on top of the two fitted probabilistic DMPs."""
     p_joint = joint_dmp.params
     precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, d_floor)
@@ -161,9 +179,9 @@ def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper,
         x_start=x_start,
         lower=lower,
         upper=upper,
-        q_final_mean=jnp.mean(joints[:, -1], axis=0),
-        q_demo_mean=jnp.mean(joints, axis=0),
-        x_demo_mean=jnp.mean(cart, axis=0),
+        q_final_mean=_demo_mean(joints[:, -1], demo_weights),
+        q_demo_mean=_demo_mean(joints, demo_weights),
+        x_demo_mean=_demo_mean(cart, demo_weights),
     )
 
 
@@ -202,7 +220,8 @@ def _check_demo_values(field_name: str, arr: np.ndarray, names: tuple) -> None:
 
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
-              params: HybridParams | None = None, dmp_kwargs=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+              params: HybridParams | None = None, dmp_kwargs=None,
+              pad_demos: bool = True) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Fit both probabilistic DMPs and precompute what no rollout changes (eager, validated).
 
     Arrays keep the default float dtype (float64 when ``jax_enable_x64`` is on). Most users want
@@ -217,6 +236,10 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
         tau: DMP time constant in s (the paper: 7).
         config, params: static settings and traced cost hyper-parameters.
         dmp_kwargs: extra keyword arguments of :func:`jaxhybrid.dmp.make_dmp_params`.
+        pad_demos: pad the M demonstrations to the next power of two with weight-0 copies
+            (:func:`jaxhybrid.pdmp.pad_demos`) before the jitted fits, so that M = 3 and 4 (or
+            5..8) share one compile; the fit equals the unpadded one to float round-off.
+            ``False`` fits the M demonstrations as they are (one compile per M).
 
     Returns:
         The model and the EM diagnostics of the Cartesian and the joint GMM.
@@ -241,12 +264,21 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     q0 = jnp.asarray(q0, dtype)
     # each probabilistic DMP is fitted by one jitted call (compiled once per shapes); the rest is eager
     fit = _fit_jit
+    if config.num_components > cart.shape[0] * cart.shape[1]:
+        raise InvalidInputError("num_components", f"is {config.num_components}, more than the {cart.shape[0] * cart.shape[1]} "
+                                                  "samples of the demonstrations")
+    weights = None
+    if pad_demos:  # weight-0 copies up to a power of two: one compile per bucket of M, same fit
+        (cart, joints), weights = _pad_demos(cart, joints)
+        weights = jnp.asarray(weights, dtype)
     cart_j, joints_j = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
-    cart_dmp, cart_info = fit(p_cart, cart_j, num_components=int(config.num_components), em_config=config.em)
-    joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em)
+    cart_dmp, cart_info = fit(p_cart, cart_j, num_components=int(config.num_components), em_config=config.em,
+                              demo_weights=weights)
+    joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em,
+                                demo_weights=weights)
     infos = (cart_info, joint_info)
     model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, kin.fk(q0), jnp.asarray(robot.lower, dtype),
-                      jnp.asarray(robot.upper, dtype), params.d_floor)
+                      jnp.asarray(robot.upper, dtype), params.d_floor, weights)
     for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")

@@ -27,7 +27,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.dmp import DMPParams, extract_forcing, phase, rollout, DMPTrajectory
 from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, init_kbins
 from jaxhybrid.gmr import gmr
@@ -70,7 +72,8 @@ def forcing_dataset(params: DMPParams, positions: Array) -> Array:
 
 
 def fit_prob_dmp(
-    params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-4
+    params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-4,
+    demo_weights: Array | None = None,
 ) -> tuple[ProbDMP, EMInfo]:
     """Fit a probabilistic DMP: k-bins init on the phase, EM, then GMR at every step.
 
@@ -79,7 +82,9 @@ def fit_prob_dmp(
     the standardised data.
 
     Pure and jittable with ``num_components`` and ``em_config`` static:
-    ``jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))``.
+    ``jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))``. That compiles once
+    per number of demonstrations M; to share one compile between M = 3 and 4 (or 5..8), pad with
+    :func:`pad_demos` and pass its ``demo_weights`` (weight-0 copies have no influence at all).
 
     Args:
         params: DMP parameters (D dimensions).
@@ -89,6 +94,9 @@ def fit_prob_dmp(
         reg: () covariance regulariser, relative to each dimension's variance. The default 1e-4 (a
             noise floor of 1 % of a standard deviation) keeps float32 EM finite on 11-D COMAN data,
             where 1e-6 gave NaN under jit (components that are nearly singular in float32).
+        demo_weights: optional (M,) non-negative weight of each demonstration (traced), applied to
+            all its rows in the standardisation, the k-bins init and EM; ``None`` means all one.
+            The weight-1 demonstrations must hold at least ``num_components`` rows.
 
     Returns:
         ``(pdmp, info)``: the :class:`ProbDMP` and the EM diagnostics.
@@ -98,11 +106,24 @@ def fit_prob_dmp(
     # (up to 1e4 near the end of a movement, where 1/s is large), which breaks float32 Cholesky
     # factorisations; standardising makes the fit scale-invariant and ``reg`` relative to each
     # dimension's variance. The GMM is mapped back to the original units afterwards.
-    centre = jnp.mean(data, axis=0)
-    scale = jnp.std(data, axis=0)
+    if demo_weights is None:
+        row_weights = None
+        centre = jnp.mean(data, axis=0)
+        scale = jnp.std(data, axis=0)
+    else:
+        num_demos, num_steps = positions.shape[:2]
+        w = jnp.asarray(demo_weights, data.dtype)
+        row_weights = jnp.repeat(jnp.where(w > 0, w, 0.0), num_steps, total_repeat_length=num_demos * num_steps)
+        keep = (row_weights > 0)[:, None]
+        data = jnp.where(keep, data, 0.0)  # a weight-0 demo may hold anything
+        total = jnp.sum(row_weights)
+        centre = jnp.sum(row_weights[:, None] * data, axis=0) / total
+        dev = jnp.where(keep, data - centre[None], 0.0)
+        scale = jnp.sqrt(jnp.sum(row_weights[:, None] * jnp.square(dev), axis=0) / total)
     scale = jnp.where(scale > 1e-8 * jnp.max(scale), scale, 1.0)
     z = (data - centre[None]) / scale[None]
-    gmm_z, info = fit_gmm(z, init_kbins(z, num_components, reg), em_config, reg)
+    init = init_kbins(z, num_components, reg, weights=row_weights)
+    gmm_z, info = fit_gmm(z, init, em_config, reg, weights=row_weights)
     gmm = GMM(
         weights=gmm_z.weights,
         means=gmm_z.means * scale[None] + centre[None],
@@ -111,6 +132,44 @@ def fit_prob_dmp(
     s = phase(params, positions.shape[1])
     mean, cov = gmr(gmm, s[:, None], (0,))
     return ProbDMP(params, gmm, s, mean, cov), info
+
+
+def demo_bucket(num_demos: int) -> int:
+    """The padded number of demonstrations: the next power of two (1, 2, 4, 8, 16, ...).
+
+    Powers of two keep the number of distinct compiles logarithmic in M while wasting at most
+    half the EM work on weight-0 rows (M = 5 pads to 8).
+    """
+    if isinstance(num_demos, bool) or not isinstance(num_demos, (int, np.integer)) or num_demos < 1:
+        raise InvalidInputError("num_demos", f"must be a positive integer, got {num_demos!r}")
+    return 1 << (int(num_demos) - 1).bit_length()
+
+
+def pad_demos(*arrays, size: int | None = None) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """Pad demonstration arrays along their first axis M with weight-0 copies (eager, NumPy).
+
+    Args:
+        *arrays: arrays with the same leading M (e.g. (M, N, 3) Cartesian and (M, N, D) joint demos).
+        size: padded count >= M; default :func:`demo_bucket` (M), the next power of two.
+
+    Returns:
+        ``(padded, demo_weights)``: the arrays with ``size`` rows (rows M.. repeat the demos
+        cyclically, so they stay finite and in range) and the (size,) weights, one for the real
+        demonstrations and zero for the copies; pass both to :func:`fit_prob_dmp`.
+    """
+    if not arrays:
+        raise InvalidInputError("arrays", "pass at least one array")
+    arrs = [np.asarray(a) for a in arrays]
+    m = arrs[0].shape[0] if arrs[0].ndim else 0
+    for i, a in enumerate(arrs):
+        if a.ndim == 0 or a.shape[0] != m:
+            raise InvalidInputError(f"arrays[{i}]", f"must have the leading axis M={m} of arrays[0], got {a.shape}")
+    size = demo_bucket(m) if size is None else size
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < m:
+        raise InvalidInputError("size", f"must be an integer >= the {m} demonstrations, got {size!r}")
+    idx = np.arange(size) % m
+    weights = (np.arange(size) < m).astype(np.float64)
+    return tuple(a[idx] for a in arrs), weights
 
 
 def acceleration_moments(pdmp: ProbDMP, n, y_prev: Array, yd_prev: Array, goal: Array) -> tuple[Array, Array]:
