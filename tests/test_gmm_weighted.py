@@ -11,6 +11,7 @@ from jaxhybrid.dmp import make_dmp_params
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import GMM, EMConfig, em_step, fit_gmm, init_kbins, moments_from_responsibilities
 
+TOL32 = 5e-4  # relative to each array's largest entry
 fit_jit = jax.jit(fit_gmm, static_argnames="config")
 pdmp_jit = jax.jit(pdmp.fit_prob_dmp, static_argnames=("num_components", "em_config"))
 
@@ -135,8 +136,7 @@ def coman_demos():
 def test_padded_prob_dmp_equals_unpadded_coman(coman_demos):
     """3 COMAN demos padded to 4 with a weight-0 copy: same GMM and GMR as the 3 alone.
 
-    float64 (tight: 1e-9), and float32 at the default EM settings (the joint fit runs all 200
-    iterations unconverged, where reordering the demos alone moves the result by ~1e-4 of its scale).
+    In float64, to 1e-9 (float32: see the fit_model test below).
     """
     _, t, x, q = coman_demos
     dt = float(np.median(np.diff(t[:3], axis=-1)))
@@ -152,12 +152,6 @@ def test_padded_prob_dmp_equals_unpadded_coman(coman_demos):
                 for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
                     np.testing.assert_allclose(u, v, rtol=1e-9, atol=1e-9 * float(np.abs(v).max()))
             assert int(info.num_iter) == int(ref_info.num_iter)
-        ref, _ = pdmp_jit(p, jnp.asarray(demos, jnp.float32), num_components=4, em_config=EMConfig())
-        got, _ = pdmp_jit(p, jnp.asarray(padded, jnp.float32), num_components=4, em_config=EMConfig(),
-                          demo_weights=jnp.asarray(w, jnp.float32))
-        for a, b in ((got.gmm, ref.gmm), (got.forcing_mean, ref.forcing_mean), (got.forcing_cov, ref.forcing_cov)):
-            for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
-                np.testing.assert_allclose(u, v, atol=1e-3 * float(np.abs(v).max()))
 
 
 def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
@@ -177,8 +171,13 @@ def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
     assert after4 == after3  # 4 demos reuse the compile of 3 padded to 4
     plain3, plain_infos3 = hybrid.fit_model(demos3, robot, kin, config=config, pad_demos=False)
     assert hybrid._fit_jit._cache_size() == after4 + 2  # unpadded M=3 is a new shape
+    # float32: reordering the demos alone moves an EM result by ~1e-4 of its scale
+    for got, ref in ((model3.cart, plain3.cart), (model3.joint, plain3.joint)):
+        for a, b in ((got.gmm, ref.gmm), (got.forcing_mean, ref.forcing_mean), (got.forcing_cov, ref.forcing_cov)):
+            for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+                np.testing.assert_allclose(u, v, atol=TOL32 * float(np.abs(v).max()))
     for a, b in zip(jax.tree.leaves(model3), jax.tree.leaves(plain3)):
-        np.testing.assert_allclose(a, b, atol=1e-3 * max(float(np.abs(b).max()), 1e-6))
+        np.testing.assert_allclose(a, b, atol=TOL32 * max(float(np.abs(b).max()), 1e-6))
     np.testing.assert_allclose(model3.q_final_mean, np.mean(q[:3, -1], axis=0), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(model3.x_demo_mean, np.mean(x[:3], axis=0), rtol=1e-5, atol=1e-6)
     for a, b in zip(infos3, plain_infos3):
