@@ -49,6 +49,26 @@ def main(argv=None):
     lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
     settings = MethodSettings(num_updates=args.updates)
     batch_goals = np.repeat(goals, args.seeds, axis=0)  # goal-major: (G * S, 3)
+    def write(rows):
+        result = {"task": "striking", "goals": goals.tolist(), "num_updates": args.updates, "num_seeds": args.seeds,
+                  "demo_goal": [0.25, -0.20, 0.15], "rows": rows, "jax": jax.__version__, "device": str(jax.devices()[0])}
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_write(out / "striking_table.json") as tmp:
+            tmp.write_text(json.dumps(result, indent=2))
+        lines = [f"Striking, {args.updates} updates, {args.seeds} seed(s) per goal: joint RMS to the teacher (deg, mean "
+                 f"+- std over seeds), goal 0 = {goals[0].tolist()} / goal 1 = {goals[1].tolist()}", "",
+                 "| K | alpha | " + " | ".join(METHODS) + " |", "|---|---|" + "---|" * len(METHODS)]
+        for r in rows:
+            cells = []
+            for m in METHODS:
+                v = r["methods"][m]
+                cells.append(" / ".join(f"{a:.2f}" + (f"+-{s:.2f}" if s > 0 else "") for a, s in zip(v["E_q_deg_mean"], v["E_q_deg_std"])))
+            lines.append(f"| {r['num_states']} | {r['alpha']:g} | " + " | ".join(cells) + " |")
+        with atomic_write(out / "striking_table.md") as tmp:
+            tmp.write_text("\n".join(lines) + "\n")
+        return lines
+
     rows = []
     for k in args.states:
         for alpha in args.alphas:
@@ -68,23 +88,7 @@ def main(argv=None):
             rows.append(row)
             print(f"K={k} alpha={alpha:g}: " + "  ".join(
                 f"{m} {np.round(v['E_q_deg_mean'], 2).tolist()}" for m, v in row["methods"].items()), flush=True)
-    result = {"task": "striking", "goals": goals.tolist(), "num_updates": args.updates, "num_seeds": args.seeds,
-              "demo_goal": [0.25, -0.20, 0.15], "rows": rows, "jax": jax.__version__, "device": str(jax.devices()[0])}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_write(out / "striking_table.json") as tmp:
-        tmp.write_text(json.dumps(result, indent=2))
-    lines = [f"Striking, {args.updates} updates, {args.seeds} seed(s) per goal: joint RMS to the teacher (deg, mean "
-             f"+- std over seeds), goal 0 = {goals[0].tolist()} / goal 1 = {goals[1].tolist()}", "",
-             "| K | alpha | " + " | ".join(METHODS) + " |", "|---|---|" + "---|" * len(METHODS)]
-    for r in rows:
-        cells = []
-        for m in METHODS:
-            v = r["methods"][m]
-            cells.append(" / ".join(f"{a:.2f}" + (f"+-{s:.2f}" if s > 0 else "") for a, s in zip(v["E_q_deg_mean"], v["E_q_deg_std"])))
-        lines.append(f"| {r['num_states']} | {r['alpha']:g} | " + " | ".join(cells) + " |")
-    with atomic_write(out / "striking_table.md") as tmp:
-        tmp.write_text("\n".join(lines) + "\n")
+            lines = write(rows)  # after every row: a cut-short run keeps what it measured
     print("\n".join(lines))
 
 
