@@ -63,8 +63,8 @@ class EMInfo(NamedTuple):
     """Diagnostics of an EM fit.
 
     Attributes:
-        log_likelihood: () mean per-sample log-likelihood computed in the last EM iteration, i.e.
-            of the parameters before the final M-step (scikit-learn's ``lower_bound_``).
+        log_likelihood: () mean per-sample log-likelihood (weighted by the sample weights, if any)
+            computed in the last EM iteration, i.e. of the parameters before the final M-step (scikit-learn's ``lower_bound_``).
         num_iter: () int32 number of EM iterations run (scikit-learn's ``n_iter_``).
         converged: () bool, whether the change of the mean log-likelihood fell below ``tol``.
         singular: () bool, a component covariance was (or became) singular / non-finite (e.g.
