@@ -64,7 +64,8 @@ class EMInfo(NamedTuple):
 
     Attributes:
         log_likelihood: () mean per-sample log-likelihood (weighted by the sample weights, if any)
-            computed in the last EM iteration, i.e. of the parameters before the final M-step (scikit-learn's ``lower_bound_``).
+            computed in the last EM iteration, i.e. of the parameters before the final M-step
+            (scikit-learn's ``lower_bound_``).
         num_iter: () int32 number of EM iterations run (scikit-learn's ``n_iter_``).
         converged: () bool, whether the change of the mean log-likelihood fell below ``tol``.
         singular: () bool, a component covariance was (or became) singular / non-finite (e.g.
@@ -72,7 +73,8 @@ class EMInfo(NamedTuple):
             last mixture whose covariances were positive-definite (the initial one if none was);
             ``log_likelihood`` is then that of the last good E-step, or NaN if there was none.
         num_empty: () int32 number of components whose mass :math:`N w_k` (with sample weights:
-            :math:`w_k \\sum_n v_n`) ended below :data:`EMPTY_MASS` samples (they explain no data; fewer components would do).
+            :math:`w_k \\sum_n v_n`) ended below :data:`EMPTY_MASS` samples (they explain no data;
+            fewer components would do).
     """
 
     log_likelihood: Array

@@ -264,8 +264,9 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     q0 = jnp.asarray(q0, dtype)
     # each probabilistic DMP is fitted by one jitted call (compiled once per shapes); the rest is eager
     fit = _fit_jit
-    if config.num_components > cart.shape[0] * cart.shape[1]:
-        raise InvalidInputError("num_components", f"is {config.num_components}, more than the {cart.shape[0] * cart.shape[1]} "
+    num_samples = cart.shape[0] * cart.shape[1]  # checked here: padding would hide it from init_kbins
+    if config.num_components > num_samples:
+        raise InvalidInputError("num_components", f"is {config.num_components}, more than the {num_samples} "
                                                   "samples of the demonstrations")
     weights = None
     if pad_demos:  # weight-0 copies up to a power of two: one compile per bucket of M, same fit

@@ -182,3 +182,12 @@ def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
     np.testing.assert_allclose(model3.x_demo_mean, np.mean(x[:3], axis=0), rtol=1e-5, atol=1e-6)
     for a, b in zip(infos3, plain_infos3):
         np.testing.assert_allclose(a.log_likelihood, b.log_likelihood, rtol=1e-4)
+
+
+def test_fit_model_too_many_components_named_before_padding(coman_demos):
+    """Padding adds rows, so fit_model checks num_components against the real samples itself."""
+    robot, t, x, q = coman_demos
+    demos = jh.make_demonstrations(list(t[:3, :3]), list(x[:3, :3]), list(q[:3, :3]))  # 3 demos of 3 samples
+    with pytest.raises(InvalidInputError) as err:  # padded to 4 demos = 12 rows, but only 9 are real
+        hybrid.fit_model(demos, robot, robot.chain(), config=hybrid.HybridConfig(num_components=10))
+    assert err.value.field == "num_components" and "9 samples" in str(err.value)
