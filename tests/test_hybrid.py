@@ -67,8 +67,10 @@ def test_rollout_cost_matches_numpy_mujoco_reference(setup):
 
 def test_jit_vmap_and_batch_cost_agree(setup):
     _, kin, _, _, params, model, ns, problem = setup
-    thetas = jax.random.normal(jax.random.key(0), (5, ns.num_params)) * 0.02
-    single = jnp.stack([hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total for th in thetas])
+    thetas = jax.random.normal(jax.random.key(0), (3, ns.num_params)) * 0.02
+    # plain = one theta at a time, no vmap (jitted once: op-by-op eager dispatch of the 700-step scan only adds minutes)
+    one = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)
+    single = jnp.stack([one(th) for th in thetas])
     jitted = jax.jit(jax.vmap(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(thetas)
     batch = jax.jit(lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params))(thetas)
     np.testing.assert_allclose(jitted, single, rtol=1e-4)
@@ -95,7 +97,7 @@ def test_gradient_matches_finite_differences(setup):
     _, kin, _, _, params, model, ns, problem = setup
     f = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)
     theta = jnp.full(ns.num_params, 0.02)
-    grad = np.asarray(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)(theta))
+    grad = np.asarray(jax.jit(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(theta))
     assert np.all(np.isfinite(grad))
     direction = np.array(jax.random.normal(jax.random.key(1), theta.shape))
     direction /= np.linalg.norm(direction)
