@@ -161,18 +161,14 @@ def sincos(q):
     return s, c
 
 
-def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
-    """FK and Jacobian on per-joint entries (the shared kernel of both batch layouts).
-
-    Args:
-        kin: the chain.
-        qs: D arrays of a common (batch) shape, ``qs[i]`` the value of joint i.
+def chain_frames(kin: ChainKinematics, qs: list) -> tuple[list, list, list, list]:
+    """The walk down the chain on per-joint entries, shared by every FK/Jacobian kernel.
 
     Returns:
-        ``(pos, jac)``: pos a list of 3 entries, jac 3 lists of D entries (arrays of the batch
-        shape, or Python floats for entries that are constant).
+        ``(axes, anchors, rot_last, pos_last)``: each joint's world axis and anchor (3 entries each),
+        and the last joint frame after its motion (3x3 nested entries, 3 entries).
     """
-    rot_c, pos_c, ee_c = _values(kin.frame_rot), _values(kin.frame_pos), _values(kin.ee_local)
+    rot_c, pos_c = _values(kin.frame_rot), _values(kin.frame_pos)
     axes, anchors = [], []
     rot_m, pos_m = None, None  # frame i-1 after its motion
     for i, kind in enumerate(kin.joint_types):
@@ -193,6 +189,22 @@ def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
         else:
             rot_m = rot
             pos_m = [_add(pos[r], _mul(qs[i], axis[r])) for r in range(3)]
+    return axes, anchors, rot_m, pos_m
+
+
+def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
+    """FK and Jacobian on per-joint entries (the shared kernel of both batch layouts).
+
+    Args:
+        kin: the chain.
+        qs: D arrays of a common (batch) shape, ``qs[i]`` the value of joint i.
+
+    Returns:
+        ``(pos, jac)``: pos a list of 3 entries, jac 3 lists of D entries (arrays of the batch
+        shape, or Python floats for entries that are constant).
+    """
+    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)
+    ee_c = _values(kin.ee_local)
     p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
     jac = [[None] * kin.num_dofs for _ in range(3)]
     for i, kind in enumerate(kin.joint_types):

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub, _values, sincos
+from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub, _values, chain_frames
 from jaxhybrid.quaternion import matrix_entries_to_quat, positive_hemisphere
 
 
@@ -100,28 +100,8 @@ def fk_pose_jacobian_lists(pkin: PoseKinematics, qs: list) -> tuple[list, list, 
         shape, or Python floats for constant entries).
     """
     kin = pkin.chain
-    rot_c, pos_c, ee_c = _values(kin.frame_rot), _values(kin.frame_pos), _values(kin.ee_local)
-    ee_r = _values(pkin.ee_rot)
-    axes, anchors = [], []
-    rot_m, pos_m = None, None
-    for i, kind in enumerate(kin.joint_types):  # same operations, same order as kinematics.fk_jacobian_lists
-        if rot_m is None:
-            rot = [[rot_c[i][r][c] for c in range(3)] for r in range(3)]
-            pos = [pos_c[i][r] for r in range(3)]
-        else:
-            rot = [[_add(*[_mul(rot_m[r][k], rot_c[i][k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
-            pos = [_add(pos_m[r], *[_mul(rot_m[r][k], pos_c[i][k]) for k in range(3)]) for r in range(3)]
-        axis = [rot[r][2] for r in range(3)]
-        axes.append(axis)
-        anchors.append(pos)
-        if kind == "hinge":
-            s, c = sincos(qs[i])
-            rot_m = [[_add(_mul(c, rot[r][0]), _mul(s, rot[r][1])),
-                      _sub(_mul(c, rot[r][1]), _mul(s, rot[r][0])), rot[r][2]] for r in range(3)]
-            pos_m = pos
-        else:
-            rot_m = rot
-            pos_m = [_add(pos[r], _mul(qs[i], axis[r])) for r in range(3)]
+    ee_c, ee_r = _values(kin.ee_local), _values(pkin.ee_rot)
+    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)  # the walk of kinematics.fk_jacobian_lists
     p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
     r_ee = [[_add(*[_mul(rot_m[r][k], ee_r[k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
     jac = [[None] * kin.num_dofs for _ in range(6)]

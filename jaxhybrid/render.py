@@ -506,6 +506,20 @@ def _label(img: np.ndarray, entries, scale: int) -> np.ndarray:
     return np.asarray(im)
 
 
+
+def _ffmpeg_write(path, frames: np.ndarray, fps: float, **options) -> None:
+    """Encode (T, H, W, 3) uint8 frames to ``path`` with imageio-ffmpeg's bundled binary."""
+    import imageio_ffmpeg
+
+    writer = imageio_ffmpeg.write_frames(str(path), (frames.shape[2], frames.shape[1]), fps=fps,
+                                         ffmpeg_log_level="error", **options)
+    writer.send(None)
+    try:
+        for f in frames:
+            writer.send(np.ascontiguousarray(f))
+    finally:
+        writer.close()
+
 def _child_main(job_path: str) -> None:
     """Entry point of the render process: read the job, render, encode, write ``result.json``."""
     from jaxhybrid.demo_files import atomic_write
@@ -613,36 +627,16 @@ def _child_main(job_path: str) -> None:
     files = {}
     fps = float(s["fps"])
     if "mp4" in job["files"]:
-        import imageio_ffmpeg
-
         path = Path(job["files"]["mp4"])
         with atomic_write(path) as tmp:  # H.264 in an MP4 container; "-f mp4" since tmp has no .mp4 suffix
-            writer = imageio_ffmpeg.write_frames(str(tmp), (frames.shape[2], frames.shape[1]), fps=fps,
-                                                 codec="libx264", quality=7, macro_block_size=8,
-                                                 output_params=["-f", "mp4"], ffmpeg_log_level="error")
-            writer.send(None)
-            try:
-                for f in frames:
-                    writer.send(np.ascontiguousarray(f))
-            finally:
-                writer.close()
+            _ffmpeg_write(tmp, frames, fps, codec="libx264", quality=7, macro_block_size=8, output_params=["-f", "mp4"])
         files["mp4"] = str(path)
     if "gif" in job["files"]:
-        import imageio_ffmpeg
-
         path = Path(job["files"]["gif"])
         with atomic_write(path) as tmp:  # ffmpeg's GIF encoder with one palette made for the clip
-            writer = imageio_ffmpeg.write_frames(
-                str(tmp), (frames.shape[2], frames.shape[1]), fps=fps, codec="gif", pix_fmt_out="pal8",
-                macro_block_size=1, ffmpeg_log_level="error",
-                output_params=["-f", "gif", "-loop", "0", "-filter_complex",
-                               "split[a][b];[a]palettegen=stats_mode=diff[p];[b][p]paletteuse=dither=bayer"])
-            writer.send(None)
-            try:
-                for f in frames:
-                    writer.send(np.ascontiguousarray(f))
-            finally:
-                writer.close()
+            _ffmpeg_write(tmp, frames, fps, codec="gif", pix_fmt_out="pal8", macro_block_size=1,
+                          output_params=["-f", "gif", "-loop", "0", "-filter_complex",
+                                         "split[a][b];[a]palettegen=stats_mode=diff[p];[b][p]paletteuse=dither=bayer"])
         files["gif"] = str(path)
     if "png" in job["files"]:
         import imageio.v3 as iio3
