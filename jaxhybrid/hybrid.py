@@ -406,6 +406,21 @@ def batch_cost(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Arra
     return jnp.where(jnp.isfinite(total), total, jnp.inf)
 
 
+def batch_cost_parts(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Array, nullspace,
+                     params: HybridParams, config: HybridConfig = HybridConfig()) -> _costs.CostParts:
+    """:func:`batch_cost` with the parts: a :class:`~jaxhybrid.costs.CostParts` of (H,) arrays.
+
+    ``total`` is :func:`batch_cost`'s (non-finite -> ``+inf``); ``mismatch``, ``limits`` and
+    ``smoothness`` are J_e, J_l, J_s (eq. 11-13, unweighted) as computed. A
+    :func:`jaxhybrid.search.run_search` on this cost keeps them per update (``SearchTrace.parts``).
+    """
+    ik = ik_pass_batch(kin, problem.q_start, problem.path, thetas, nullspace, nullspace_inputs(model, nullspace),
+                       model.joint.params.dt, params.ik, feedback=config.ik_feedback)
+    parts = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
+        kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config).cost
+    return parts._replace(total=jnp.where(jnp.isfinite(parts.total), parts.total, jnp.inf))
+
+
 class BaselineResult(NamedTuple):
     """The Cartesian-only baseline: the IK pass with theta = 0 is the executed trajectory."""
 

@@ -22,6 +22,11 @@ rollouts of every update). Under ``jit`` these flags are the report; an *eager* 
 :func:`run_search` (outside any ``jit``/``vmap``), and :func:`run_search_checked`, raise
 :class:`~jaxhybrid.errors.NonFiniteError` when more than ``config.max_nonfinite_updates`` updates
 had no finite rollout.
+
+The parts of J: ``batch_cost_fn`` may return a :class:`~jaxhybrid.costs.CostParts` of (B,) arrays
+(e.g. :func:`jaxhybrid.hybrid.batch_cost_parts`) instead of the totals (B,); the search weighs the
+rollouts by ``total`` as before and the trace also keeps the parts of the mean theta per update
+(:attr:`SearchTrace.parts`: J_e, J_l, J_s, unweighted; ``None`` for a cost that returns totals only).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxhybrid.costs import CostParts
 from jaxhybrid._validate import as_finite_array, check_shape, integer, is_tracer, scalar
 from jaxhybrid.errors import InvalidInputError, NonFiniteError
 
@@ -111,6 +117,9 @@ class SearchTrace(NamedTuple):
         all_nonfinite: (U,) bool, no rollout was finite: the update kept theta unchanged.
         ess: (U,) effective sample size of the weights, :math:`1 / \\sum_h w_h^2` (1 = all
             weight on one rollout, H = uniform; 0 for an all-non-finite update).
+        parts: (U, 3) the parts ``(J_e, J_l, J_s)`` of ``cost`` (unweighted: eq. 11, 12, 13, so
+            ``cost = parts @ gamma`` for the hybrid cost of eq. 14), when ``batch_cost_fn``
+            returns :class:`~jaxhybrid.costs.CostParts`; ``None`` when it returns totals only.
     """
 
     cost: jax.Array
@@ -119,6 +128,7 @@ class SearchTrace(NamedTuple):
     num_nonfinite: jax.Array
     all_nonfinite: jax.Array
     ess: jax.Array
+    parts: jax.Array | None = None
 
 
 def effective_sample_size(weights: jax.Array) -> jax.Array:
@@ -154,8 +164,10 @@ def run_search(
 
     Args:
         key: PRNG key.
-        batch_cost_fn: maps thetas (B, P) to costs (B,) -- all rollouts of an update in one call.
-            Each update calls it once with ``B = H + 1`` (the H perturbed thetas and the mean).
+        batch_cost_fn: maps thetas (B, P) to costs (B,) -- all rollouts of an update in one call --
+            or to a :class:`~jaxhybrid.costs.CostParts` of (B,) arrays (then the trace keeps the
+            parts of the mean theta in :attr:`SearchTrace.parts`). Each update calls it once with
+            ``B = H + 1`` (the H perturbed thetas and the mean).
         theta0: (P,) initial parameters (the paper: zeros).
         params: traced hyper-parameters; config: static settings.
 
@@ -164,7 +176,7 @@ def run_search(
 
     Raises:
         InvalidInputError: ``theta0`` not of shape (P,) with P the size of ``params.noise_chol``,
-            or ``batch_cost_fn`` not returning (H + 1,) costs (shape checks, also under jit).
+            or ``batch_cost_fn`` not returning (H + 1,) costs or parts (shape checks, also under jit).
         NonFiniteError: only when called eagerly (outside jit/vmap), after the run, if more than
             ``config.max_nonfinite_updates`` updates had no finite rollout.
     """
@@ -180,7 +192,7 @@ def run_search(
     def update(theta, key_u):
         eps = jax.random.normal(key_u, (num, num_params), theta0.dtype) @ params.noise_chol.T.astype(theta0.dtype)
         thetas = jnp.concatenate([theta[None] + eps, theta[None]], axis=0)
-        costs = check_shape("batch_cost_fn output", batch_cost_fn(thetas), (num + 1,))
+        costs, parts = split_costs(batch_cost_fn(thetas), num + 1)
         rollout_costs = costs[:-1]
         finite = jnp.isfinite(rollout_costs)
         weights = reward_weights(rollout_costs, params.c, config.weighting)
@@ -188,7 +200,7 @@ def run_search(
         new_theta = jnp.where(any_finite, theta + (weights @ eps).astype(theta.dtype), theta)
         trace = SearchTrace(cost=costs[-1], rollout_cost=jnp.mean(rollout_costs), theta=theta,
                             num_nonfinite=jnp.sum(~finite).astype(jnp.int32), all_nonfinite=~any_finite,
-                            ess=effective_sample_size(weights))
+                            ess=effective_sample_size(weights), parts=None if parts is None else parts[-1])
         return new_theta, trace
 
     keys = jax.random.split(key, config.num_updates)
@@ -196,6 +208,20 @@ def run_search(
     if not is_tracer(trace.all_nonfinite):
         check_trace(trace, config.max_nonfinite_updates)
     return theta, trace
+
+
+def split_costs(out, num: int) -> tuple[jax.Array, jax.Array | None]:
+    """The totals (B,) and the parts (B, 3) -- ``None`` for plain totals -- of a batched cost's output.
+
+    Raises:
+        InvalidInputError: ``out`` (or one of its parts) not of shape (``num``,).
+    """
+    if isinstance(out, CostParts):
+        fields = ("total", "mismatch", "limits", "smoothness")
+        for name in fields:
+            check_shape(f"batch_cost_fn output.{name}", jnp.asarray(getattr(out, name)), (num,))
+        return jnp.asarray(out.total), jnp.stack([jnp.asarray(getattr(out, f)) for f in fields[1:]], axis=-1)
+    return check_shape("batch_cost_fn output", out, (num,)), None
 
 
 def check_trace(trace: SearchTrace, max_nonfinite_updates: int = 0) -> SearchTrace:

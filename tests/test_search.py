@@ -89,3 +89,79 @@ def test_bad_search_params_name_the_field(kwargs, field):
 def test_bad_search_config_names_the_field(kwargs, field):
     with pytest.raises(InvalidInputError, match=field):
         SearchConfig(**kwargs)
+
+
+# ------------------------------------------------------------------ the parts of J per update
+
+
+def quad_parts(thetas):
+    """A toy cost in parts: J = 2 a + 0.5 b + c with a, b, c quadratics in theta."""
+    from jaxhybrid.costs import CostParts
+
+    a = quad(thetas)
+    b = jnp.sum(thetas**2, axis=-1)
+    c = jnp.abs(thetas[:, 0])
+    return CostParts(total=2 * a + 0.5 * b + c, mismatch=a, limits=b, smoothness=c)
+
+
+def test_parts_of_a_toy_cost_are_traced_and_the_search_is_unchanged():
+    params = make_search_params(3, c=30.0, sigma_eps=1e-2)
+    config = SearchConfig(num_rollouts=8, num_updates=5)
+    run = jax.jit(run_search, static_argnums=(1, 4))
+    theta, trace = run(jax.random.key(2), quad_parts, jnp.zeros(3), params, config)
+    theta_tot, trace_tot = run(jax.random.key(2), lambda th: quad_parts(th).total, jnp.zeros(3), params, config)
+    np.testing.assert_array_equal(theta, theta_tot)  # the parts do not change the weighting
+    np.testing.assert_array_equal(trace.cost, trace_tot.cost)
+    assert trace_tot.parts is None and trace.parts.shape == (5, 3)
+    th = np.asarray(trace.theta, float)  # NumPy reference at the traced mean thetas
+    want = np.stack([np.sum((th - np.asarray(TARGET)) ** 2, -1), np.sum(th**2, -1), np.abs(th[:, 0])], -1)
+    np.testing.assert_allclose(trace.parts, want, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(trace.parts) @ [2.0, 0.5, 1.0], trace.cost, rtol=1e-5)
+    # vmapped over seeds equals one seed at a time
+    keys = jax.random.split(jax.random.key(5), 3)
+    _, vtrace = jax.jit(jax.vmap(lambda k: run_search(k, quad_parts, jnp.zeros(3), params, config)))(keys)
+    for i in range(3):
+        np.testing.assert_allclose(vtrace.parts[i], run(keys[i], quad_parts, jnp.zeros(3), params, config)[1].parts,
+                                   rtol=1e-6, atol=1e-8)
+
+
+def test_parts_of_a_wrong_shape_name_the_part():
+    from jaxhybrid.costs import CostParts
+
+    params = make_search_params(3, sigma_eps=1e-2)
+    bad = lambda th: CostParts(*(jnp.sum(th, -1),) * 3, jnp.zeros(2))  # noqa: E731
+    with pytest.raises(InvalidInputError, match="smoothness"):
+        run_search(jax.random.key(0), bad, jnp.zeros(3), params, SearchConfig(num_rollouts=4, num_updates=2))
+
+
+def test_hybrid_parts_sum_to_the_trace_cost_and_equal_evaluate_rollout():
+    """On a planar arm: ``batch_cost_parts`` in the search; its traced parts, weighted by gamma, give
+    the traced cost, and equal an independent ``evaluate_rollout`` at every traced mean theta."""
+    import jaxhybrid as jh
+    from jaxhybrid import hybrid
+    from tests.test_policy import _planar_demos
+
+    robot = jh.planar_arm(3)
+    demos = _planar_demos(robot, num=3)
+    policy = jh.HybridPolicy.fit(demos, robot, num_components=2)
+    kin, model, ns, hp, hc = policy.kin, policy.model, policy.nullspace, policy.params, policy.config
+    hp = hp._replace(gamma=jnp.asarray([0.3, 2.0, 5.0], hp.gamma.dtype))  # every part visible in the total
+    problem = policy.problem(np.asarray(demos.cartesian[0, -1]) + [0.02, 0.0, 0.0])
+    params = make_search_params(ns.num_params, c=3.0, sigma_eps=1e-2)
+    config = SearchConfig(num_rollouts=6, num_updates=4)
+
+    def search(key, parts: bool):
+        fn = hybrid.batch_cost_parts if parts else hybrid.batch_cost
+        return run_search(key, lambda th: fn(kin, model, problem, th, ns, hp, hc), jnp.zeros(ns.num_params), params, config)
+
+    theta, trace = jax.jit(search, static_argnums=1)(jax.random.key(1), True)
+    theta_tot, trace_tot = jax.jit(search, static_argnums=1)(jax.random.key(1), False)
+    np.testing.assert_allclose(theta, theta_tot, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(trace.cost, trace_tot.cost, rtol=1e-6)
+    assert trace.parts.shape == (4, 3) and np.all(np.asarray(trace.parts) > 0)
+    np.testing.assert_allclose(np.asarray(trace.parts, float) @ np.asarray(hp.gamma, float), trace.cost, rtol=1e-5)
+    for u in range(4):
+        ref = hybrid.evaluate_rollout(kin, model, problem, trace.theta[u], ns, hp, hc).cost
+        np.testing.assert_allclose(trace.parts[u], [ref.mismatch, ref.limits, ref.smoothness], rtol=1e-5, err_msg=f"update {u}")
+        np.testing.assert_allclose(trace.cost[u], ref.total, rtol=1e-5)
+    assert np.ptp(np.asarray(trace.parts)[:, 0]) > 0  # the search moves theta, so the parts change
