@@ -219,6 +219,8 @@ class RawDemo:
     joint_labels: tuple = ()  # one label per joint column (names, or empty when unknown)
     duration: float | None = None  # recorded duration stored in the file (attribute), if any
     extra: dict = field(default_factory=dict)
+    quats: np.ndarray | None = None  # (L, 4) in the FILE's component order (load_demos converts to wxyz)
+    flags: dict = field(default_factory=dict)  # name -> (L,) or (L, 1) bool / float
 
 
 def _as_float(field_name: str, where: str, value) -> np.ndarray:
@@ -228,7 +230,7 @@ def _as_float(field_name: str, where: str, value) -> np.ndarray:
         raise InvalidInputError(field_name, f"{where}: cannot be read as numbers ({exc})") from None
 
 
-def _key_or_none(keys: dict, name: str, default):
+def key_or_none(keys: dict, name: str, default):
     """The key asked for ``name``: ``default`` when not in ``keys``; ``None`` when set to None/''."""
     if name not in keys:
         return default
@@ -240,6 +242,22 @@ def _key_or_none(keys: dict, name: str, default):
 
 def _decode(value) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def quat_spec(keys: dict):
+    """The parsed ``keys.quats`` key, or None (orientations are read only when asked for)."""
+    spec = key_or_none(keys, "quats", None)
+    return parse_key("keys.quats", spec) if spec is not None else None
+
+
+def flag_specs(flag_keys: dict | None) -> dict:
+    """Parsed flag keys, name -> :class:`KeySpec` (field ``flag_keys.<name>``)."""
+    return {str(n): parse_key(f"flag_keys.{n}", k) for n, k in (flag_keys or {}).items()}
+
+
+def _as_flag(arr: np.ndarray, raw_dtype) -> np.ndarray:
+    """A flag keeps a boolean file dtype; anything else stays float64."""
+    return arr.astype(bool) if np.dtype(raw_dtype) == np.bool_ else arr
 
 
 # HDF5 ------------------------------------------------------------------------------------------
@@ -304,18 +322,20 @@ def _h5_read(field_name: str, path: Path, demo_name: str, group, key: KeySpec, o
     return apply_selection(field_name, where, key, arr), obj
 
 
-def read_hdf5(path: Path, group: str, keys: dict, want_cartesian: bool, need_time: bool) -> list[RawDemo]:
-    """Read every demo group of ``path`` under ``group`` with the key mapping ``keys``."""
+def read_hdf5(path: Path, group: str, keys: dict, want_cartesian: bool, need_time: bool,
+              flag_keys: dict | None = None) -> list[RawDemo]:
+    """Read every demo group of ``path`` under ``group`` with the key mapping ``keys`` (and ``flag_keys``)."""
     with _open_hdf5(path) as f:
         try:
-            return _read_hdf5_open(f, path, group, keys, want_cartesian, need_time)
+            return _read_hdf5_open(f, path, group, keys, want_cartesian, need_time, flag_keys)
         except InvalidInputError:
             raise
         except Exception as exc:  # h5py errors on damaged metadata
             raise InvalidInputError("path", f"{path}: cannot be read as HDF5 (damaged file? {exc})") from None
 
 
-def _read_hdf5_open(f, path: Path, group: str, keys: dict, want_cartesian: bool, need_time: bool) -> list[RawDemo]:
+def _read_hdf5_open(f, path: Path, group: str, keys: dict, want_cartesian: bool, need_time: bool,
+                    flag_keys: dict | None = None) -> list[RawDemo]:
     root = f
     if group:
         obj = f.get(group)
@@ -323,9 +343,9 @@ def _read_hdf5_open(f, path: Path, group: str, keys: dict, want_cartesian: bool,
             raise InvalidInputError("group", f"{path}: no group {group!r}; the file has: {_h5_listing(f)}")
         root = obj
     file_joint_names = tuple(_decode(n) for n in f.attrs.get("joint_names", ()))
-    tkey = _key_or_none(keys, "time", "t")
-    qkey = _key_or_none(keys, "joints", "q")
-    xkey = _key_or_none(keys, "cartesian", "x")
+    tkey = key_or_none(keys, "time", "t")
+    qkey = key_or_none(keys, "joints", "q")
+    xkey = key_or_none(keys, "cartesian", "x")
     if qkey is None:
         raise InvalidInputError("keys.joints", f"{path}: a joints key is required")
     tspec = parse_key("keys.time", tkey) if tkey is not None else None
@@ -335,6 +355,7 @@ def _read_hdf5_open(f, path: Path, group: str, keys: dict, want_cartesian: bool,
         if xkey is None:
             raise InvalidInputError("keys.cartesian", f"{path}: cartesian='file' needs a cartesian key (or use cartesian='fk')")
         xspec = parse_key("keys.cartesian", xkey)
+    rspec, fspecs = quat_spec(keys), flag_specs(flag_keys)
     names = [k for k in root.keys() if not _is_dataset(root.get(k))]
     if not names:
         raise InvalidInputError("group", f"{path}: group {group or '/'!r} holds no demo groups; it has: {_h5_listing(root)}")
@@ -354,7 +375,13 @@ def _read_hdf5_open(f, path: Path, group: str, keys: dict, want_cartesian: bool,
             sel = apply_selection("keys.joints", name, qspec, np.arange(len(ds_names))[None])[0]
             labels = tuple(ds_names[int(j)] for j in np.atleast_1d(sel))
         dur = g.attrs.get("duration")
-        demos.append(RawDemo(name, str(path), t, q, x, labels, float(dur) if dur is not None else None))
+        raw = RawDemo(name, str(path), t, q, x, labels, float(dur) if dur is not None else None)
+        if rspec is not None:
+            raw.quats, _ = _h5_read("keys.quats", path, name, g, rspec)
+        for fname, spec in fspecs.items():
+            arr, obj = _h5_read(f"flag_keys.{fname}", path, name, g, spec)
+            raw.flags[fname] = _as_flag(arr, obj.dtype)
+        demos.append(raw)
     return demos
 
 
@@ -491,12 +518,17 @@ def csv_columns(field_name: str, path: Path, header: list[str], spec) -> list[in
     return cols
 
 
-def read_csv(paths: list[Path], keys: dict, want_cartesian: bool, need_time: bool, joint_columns: dict) -> list[RawDemo]:
-    """Read one demonstration per CSV file (defaults in :func:`jaxhybrid.demos.load_csv`)."""
+def read_csv(paths: list[Path], keys: dict, want_cartesian: bool, need_time: bool, joint_columns: dict,
+             flag_keys: dict | None = None) -> list[RawDemo]:
+    """Read one demonstration per CSV file (defaults in :func:`jaxhybrid.demos.load_csv`).
+
+    ``keys["quats"]`` names the orientation columns and ``flag_keys`` one column per flag; those
+    columns are left out of the default Cartesian columns. CSV flags are floats.
+    """
     demos = []
     for path in paths:
         header, rows = read_csv_table("path", path)
-        tkey = _key_or_none(keys, "time", "t")
+        tkey = key_or_none(keys, "time", "t")
         t, t_col = None, None
         if tkey is not None and ("time" in keys or tkey in header or need_time):
             cols = csv_columns("keys.time", path, header, tkey)
@@ -504,7 +536,7 @@ def read_csv(paths: list[Path], keys: dict, want_cartesian: bool, need_time: boo
                 raise InvalidInputError("keys.time", f"{path}: key {tkey!r} selects {len(cols)} columns, need 1")
             t_col = cols[0]
             t = rows[:, t_col]
-        qkey = _key_or_none(keys, "joints", None)
+        qkey = key_or_none(keys, "joints", None)
         if qkey is None and joint_columns:
             specs = []
             for k in joint_columns:
@@ -521,27 +553,39 @@ def read_csv(paths: list[Path], keys: dict, want_cartesian: bool, need_time: boo
         else:
             q_cols = csv_columns("keys.joints", path, header, qkey)
             labels = tuple(header[j] for j in q_cols)
+        qspec = key_or_none(keys, "quats", None)
+        r_cols = csv_columns("keys.quats", path, header, qspec) if qspec is not None else []
+        f_cols = {}
+        for fname, fkey in (flag_keys or {}).items():
+            cols = csv_columns(f"flag_keys.{fname}", path, header, fkey)
+            if len(cols) != 1:
+                raise InvalidInputError(f"flag_keys.{fname}", f"{path}: key {fkey!r} selects {len(cols)} columns, need 1")
+            f_cols[str(fname)] = cols[0]
         x = None
         if want_cartesian:
             if "cartesian" not in keys:
-                used = set(q_cols) | ({t_col} if t_col is not None else set())
+                used = set(q_cols) | ({t_col} if t_col is not None else set()) | set(r_cols) | set(f_cols.values())
                 x_cols = [j for j in range(len(header)) if j not in used]
                 if not x_cols:
                     raise InvalidInputError("keys.cartesian", f"{path}: no Cartesian columns left (set keys.cartesian or cartesian='fk'); the columns are: {', '.join(header)}")
             else:
-                xkey = _key_or_none(keys, "cartesian", None)
+                xkey = key_or_none(keys, "cartesian", None)
                 if xkey is None:
                     raise InvalidInputError("keys.cartesian", f"{path}: cartesian='file' needs a cartesian key (or use cartesian='fk')")
                 x_cols = csv_columns("keys.cartesian", path, header, xkey)
             x = rows[:, x_cols]
-        demos.append(RawDemo(path.stem, str(path), t, rows[:, q_cols], x, labels))
+        raw = RawDemo(path.stem, str(path), t, rows[:, q_cols], x, labels)
+        raw.quats = rows[:, r_cols] if r_cols else None
+        raw.flags = {fname: rows[:, col] for fname, col in f_cols.items()}
+        demos.append(raw)
     return demos
 
 
 # npz -------------------------------------------------------------------------------------------
 
 
-def read_npz(path: Path, keys: dict, want_cartesian: bool, need_time: bool) -> list[RawDemo]:
+def read_npz(path: Path, keys: dict, want_cartesian: bool, need_time: bool,
+             flag_keys: dict | None = None) -> list[RawDemo]:
     """Read an npz file: stacked arrays (M, N, ...) or per-demo arrays ``<key>_<i>``."""
     try:
         data = np.load(path, allow_pickle=False)
@@ -550,10 +594,11 @@ def read_npz(path: Path, keys: dict, want_cartesian: bool, need_time: bool) -> l
     if not hasattr(data, "files"):
         raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
     with data:
-        return _read_npz_open(data, path, keys, want_cartesian, need_time)
+        return _read_npz_open(data, path, keys, want_cartesian, need_time, flag_keys)
 
 
-def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time: bool) -> list[RawDemo]:
+def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time: bool,
+                   flag_keys: dict | None = None) -> list[RawDemo]:
     files = set(data.files)
 
     def get(field_name: str, name: str) -> np.ndarray:
@@ -564,7 +609,7 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
 
     specs = {}
     for fname in ("time", "joints", "cartesian"):
-        spec = _key_or_none(keys, fname, fname)
+        spec = key_or_none(keys, fname, fname)
         specs[fname] = parse_key(f"keys.{fname}", spec) if spec is not None else None
     if specs["joints"] is None:
         raise InvalidInputError("keys.joints", f"{path}: a joints key is required")
@@ -572,6 +617,8 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
         specs["cartesian"] = None
     elif specs["cartesian"] is None:
         raise InvalidInputError("keys.cartesian", f"{path}: cartesian='file' needs a cartesian key (or use cartesian='fk')")
+    specs["quats"] = quat_spec(keys)
+    fspecs = flag_specs(flag_keys)
     listing = ", ".join(sorted(files))
     qname = specs["joints"].name
     time_optional = not need_time and "time" not in keys
@@ -581,29 +628,34 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
             raise InvalidInputError("keys.joints", f"{path}: stacked array {qname!r} must be (M, N, D), got {q_all.shape}")
         m = q_all.shape[0]
         out = {"joints": apply_selection("keys.joints", str(path), specs["joints"], q_all)}
-        for fname in ("time", "cartesian"):
-            spec = specs[fname]
+        fields = [(f"keys.{f}", f, specs[f]) for f in ("time", "cartesian", "quats")]
+        fields += [(f"flag_keys.{f}", "flag:" + f, spec) for f, spec in fspecs.items()]
+        for field_name, fname, spec in fields:
             out[fname] = None
             if spec is None:
                 continue
             if spec.name not in files:
                 if fname == "time" and time_optional:
                     continue
-                raise InvalidInputError(f"keys.{fname}", f"{path}: no array {spec.name!r}; the file has: {listing}")
-            arr = _as_float(f"keys.{fname}", f"{path} array {spec.name!r}", get(f"keys.{fname}", spec.name))
+                raise InvalidInputError(field_name, f"{path}: no array {spec.name!r}; the file has: {listing}")
+            raw_arr = get(field_name, spec.name)
+            arr = _as_float(field_name, f"{path} array {spec.name!r}", raw_arr)
             if arr.ndim < 2 or arr.shape[0] != m:
-                raise InvalidInputError(f"keys.{fname}", f"{path}: array {spec.name!r} has shape {arr.shape}, expected {m} demos first like {qname!r}")
-            out[fname] = apply_selection(f"keys.{fname}", str(path), spec, arr)
+                raise InvalidInputError(field_name, f"{path}: array {spec.name!r} has shape {arr.shape}, expected {m} demos first like {qname!r}")
+            out[fname] = _as_flag(apply_selection(field_name, str(path), spec, arr), raw_arr.dtype)
         names = [str(n) for n in get("names", "names")] if "names" in files else [f"demo_{i:03d}" for i in range(m)]
         durs = np.asarray(get("durations", "durations"), dtype=float) if "durations" in files else None
         if len(names) != m or (durs is not None and durs.shape != (m,)):
             raise InvalidInputError("names", f"{path}: 'names'/'durations' do not have one entry per demo ({m})")
-        return [
+        demos = [
             RawDemo(names[i], str(path), None if out["time"] is None else out["time"][i], out["joints"][i],
                     None if out["cartesian"] is None else out["cartesian"][i], (),
-                    None if durs is None else float(durs[i]))
+                    None if durs is None else float(durs[i]),
+                    quats=None if out["quats"] is None else out["quats"][i],
+                    flags={f: out["flag:" + f][i] for f in fspecs})
             for i in range(m)
         ]
+        return demos
     m = 0
     while f"{qname}_{m}" in files:
         m += 1
@@ -614,8 +666,9 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
         q = apply_selection("keys.joints", str(path), specs["joints"],
                             _as_float("keys.joints", str(path), get("keys.joints", f"{qname}_{i}")))
         vals = {}
-        for fname in ("time", "cartesian"):
-            spec = specs[fname]
+        fields = [(f"keys.{f}", f, specs[f]) for f in ("time", "cartesian", "quats")]
+        fields += [(f"flag_keys.{f}", "flag:" + f, spec) for f, spec in fspecs.items()]
+        for field_name, fname, spec in fields:
             vals[fname] = None
             if spec is None:
                 continue
@@ -623,8 +676,10 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
             if name not in files:
                 if fname == "time" and time_optional:
                     continue
-                raise InvalidInputError(f"keys.{fname}", f"{path}: no array {name!r}; the file has: {listing}")
-            vals[fname] = apply_selection(f"keys.{fname}", str(path), spec,
-                                          _as_float(f"keys.{fname}", str(path), get(f"keys.{fname}", name)))
-        demos.append(RawDemo(f"demo_{i:03d}", str(path), vals["time"], q, vals["cartesian"]))
+                raise InvalidInputError(field_name, f"{path}: no array {name!r}; the file has: {listing}")
+            raw_arr = get(field_name, name)
+            vals[fname] = _as_flag(apply_selection(field_name, str(path), spec, _as_float(field_name, str(path), raw_arr)),
+                                   raw_arr.dtype)
+        demos.append(RawDemo(f"demo_{i:03d}", str(path), vals["time"], q, vals["cartesian"], quats=vals["quats"],
+                             flags={f: vals["flag:" + f] for f in fspecs}))
     return demos

@@ -86,12 +86,16 @@ from jaxhybrid import demo_files as _files
 from jaxhybrid._validate import as_finite_array, in_range, scalar
 from jaxhybrid.demo_files import atomic_write, natural_key, resolve_path, save_hdf5
 from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.quaternion import check_order, check_quaternion
 
 __all__ = [
     "Demonstrations",
     "DemoSource",
     "load_demos",
     "fk_positions",
+    "fk_orientations",
+    "continuous_signs",
+    "resample_quats",
     "make_demonstrations",
     "resample",
     "load_npz",
@@ -122,6 +126,10 @@ class Demonstrations(NamedTuple):
         names: one name per demonstration (``()`` when built positionally without names).
         durations: (M,) recorded duration of each demonstration in seconds, before any time
             normalisation (``None`` when unknown).
+        quats: (M, N, 4) hand orientations, unit quaternions in **wxyz** order, signs continuous
+            along each demonstration (``None`` for position-only demonstrations).
+        flags: per-sample flags, name -> (M, N) array (bool as recorded, or float), e.g.
+            ``{"upright": ...}`` for the Sawyer set (``None`` when the source has none).
 
     Host-side container: ``names`` holds strings, so hand the array fields (not the tuple) to
     jitted code.
@@ -132,6 +140,8 @@ class Demonstrations(NamedTuple):
     joints: np.ndarray
     names: tuple = ()
     durations: np.ndarray | None = None
+    quats: np.ndarray | None = None
+    flags: dict | None = None
 
     @property
     def num_demos(self) -> int:
@@ -160,7 +170,9 @@ class Demonstrations(NamedTuple):
         return Demonstrations(
             np.asarray(self.time)[idx], np.asarray(self.cartesian)[idx], np.asarray(self.joints)[idx],
             tuple(self.names[i] for i in idx) if self.names else (),
-            None if self.durations is None else np.asarray(self.durations)[idx])
+            None if self.durations is None else np.asarray(self.durations)[idx],
+            None if self.quats is None else np.asarray(self.quats)[idx],
+            None if self.flags is None else {k: np.asarray(v)[idx] for k, v in self.flags.items()})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,10 +188,19 @@ class DemoSource:
         include: names of the demonstrations to keep, in this order (default: all, sorted
             naturally). With several HDF5 / npz files, names are ``<file stem>/<demo>``; a CSV
             demo is named after its file stem.
-        keys: field -> key, for ``time``, ``joints`` and ``cartesian`` (syntax in
+        keys: field -> key, for ``time``, ``joints``, ``cartesian`` and ``quats`` (syntax in
             :mod:`jaxhybrid.demo_files`, e.g. ``{"time": "states[0]", "joints": "states[1:8]"}``).
             Defaults: HDF5 ``t``/``q``/``x``; npz ``time``/``joints``/``cartesian``; CSV ``t``,
-            the ``q0, q1, ...`` columns, and every other column. An empty key means "absent".
+            the ``q0, q1, ...`` columns, and every other column (less the orientation and flag
+            columns). An empty key means "absent". ``quats`` (no default: orientations are read
+            only when asked for) selects 4 values per sample, e.g. ``"ee_quat_xyzw"`` or, in a
+            CSV, ``"qx,qy,qz,qw"``.
+        quat_order: component order of the file's quaternions, ``"wxyz"`` or ``"xyzw"`` (ROS,
+            SciPy). Required with ``keys.quats``: a swapped unit quaternion is still a unit
+            quaternion, so the order is never guessed. They are stored as wxyz.
+        flag_keys: per-sample flags to load, name -> key (same syntax, one value per sample),
+            e.g. ``{"upright": "constraints[0]"}``. Boolean datasets stay boolean; anything else
+            is read as float.
         joint_columns: optional mapping file column -> robot joint name. A column is a name (CSV
             header, or an entry of the HDF5 ``joint_names`` attribute) or a position (int)
             within the selected joint columns; for CSV without ``keys.joints`` the mapping's own
@@ -219,6 +240,8 @@ class DemoSource:
     duration: Optional[float] = None
     min_demos: int = 1
     data_root: str = ""
+    quat_order: Optional[str] = None
+    flag_keys: Dict[str, Any] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, settings) -> DemoSource:
@@ -236,7 +259,7 @@ class DemoSource:
             raise InvalidInputError(f"demos.{unknown[0]}", f"unknown setting; valid ones: {', '.join(sorted(valid))}")
         if plain.get("include") is not None:
             plain["include"] = tuple(str(n) for n in plain["include"])
-        for name in ("keys", "joint_columns"):
+        for name in ("keys", "joint_columns", "flag_keys"):
             if name in plain and plain[name] is None:
                 plain[name] = {}
         if plain.get("path") is not None:
@@ -302,6 +325,76 @@ def _interp_columns(u_new: np.ndarray, u: np.ndarray, values: np.ndarray) -> np.
     return out.reshape((u_new.size,) + values.shape[1:])
 
 
+def continuous_signs(quats) -> np.ndarray:
+    """Flip signs along a sequence (L, 4) so that consecutive quaternions have a dot product >= 0.
+
+    The float64 NumPy twin of :func:`jaxhybrid.quaternion.make_continuous` (same rule: each sample
+    joins the hemisphere of the previous, already aligned one); the rotations are unchanged.
+    """
+    q = np.asarray(quats, dtype=np.float64)
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
+    return q * signs[:, None]
+
+
+def _slerp_columns(u_new: np.ndarray, u: np.ndarray, quats: np.ndarray) -> np.ndarray:
+    """Slerp between the neighbouring samples of sign-continuous unit quaternions (L, 4) at ``u_new``."""
+    i = np.clip(np.searchsorted(u, u_new, side="right") - 1, 0, u.size - 2)
+    f = np.clip((u_new - u[i]) / (u[i + 1] - u[i]), 0.0, 1.0)[:, None]
+    a, b = quats[i], quats[i + 1]
+    b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
+    cos = np.clip(np.sum(a * b, axis=-1, keepdims=True), -1.0, 1.0)
+    theta = np.arccos(cos)
+    sin = np.sin(theta)
+    small = sin < 1e-9
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) / safe)
+    wb = np.where(small, f, np.sin(f * theta) / safe)
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def _resample_flag(u_new: np.ndarray, u: np.ndarray, flag: np.ndarray) -> np.ndarray:
+    """A boolean flag takes the value of the nearest sample (in normalised time); a float flag is linear."""
+    if flag.dtype == np.bool_:
+        nearest = np.rint(np.interp(u_new, u, np.arange(u.size, dtype=float))).astype(int)
+        return flag[nearest]
+    return np.interp(u_new, u, flag)
+
+
+def resample_quats(time, quats, num_steps: int, order: str) -> tuple[np.ndarray, np.ndarray]:
+    """Resample one demonstration's orientations onto ``num_steps`` points, on the sphere (slerp).
+
+    Like :func:`resample` (points equally spaced between the first and last time stamp), but
+    each new orientation is the spherical linear interpolation between its two neighbouring
+    samples, after making the signs continuous; a linear blend of quaternions would leave the
+    sphere and speed up the rotation in the middle of each interval.
+
+    Args:
+        time: (L,) strictly increasing time stamps, L >= 3.
+        quats: (L, 4) unit quaternions in ``order``.
+        num_steps: number of output samples N >= 3.
+        order: ``"wxyz"`` or ``"xyzw"`` (required).
+
+    Returns:
+        ``(new_time, new_quats)``: (N,) and (N, 4) **wxyz**, signs continuous.
+
+    Examples:
+        >>> t = np.array([0.0, 1.0, 2.0])
+        >>> q = np.array([[1.0, 0, 0, 0], [np.cos(0.25), 0, 0, np.sin(0.25)], [np.cos(0.5), 0, 0, np.sin(0.5)]])
+        >>> np.round(resample_quats(t, q, 5, "wxyz")[1][1], 6)   # a quarter of the way: 0.25 rad about z
+        array([0.992198, 0.      , 0.      , 0.124675])
+    """
+    t = _check_time("time", time)
+    q = check_quaternion("quats", quats, order)
+    if q.ndim != 2 or q.shape[0] != t.size:
+        raise InvalidInputError("quats", f"expected shape ({t.size}, 4), got {q.shape}")
+    n = _check_num_steps(num_steps)
+    u_new = np.linspace(0.0, 1.0, n)
+    u = (t - t[0]) / (t[-1] - t[0])
+    return t[0] + u_new * (t[-1] - t[0]), _slerp_columns(u_new, u, continuous_signs(q))
+
+
 def resample(time, values, num_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Linearly resample one demonstration onto ``num_steps`` points of its normalised time.
 
@@ -347,7 +440,8 @@ def _check_names(names, m: int) -> tuple[str, ...]:
     return names
 
 
-def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, names=None) -> Demonstrations:
+def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, names=None, *, quats=None,
+                        quat_order: str | None = None, flags=None) -> Demonstrations:
     """Validate demonstrations given in both spaces and resample them to a common length.
 
     Each demonstration is resampled on its own time (stamps are not shifted, durations are kept:
@@ -359,6 +453,11 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, 
         joints: M arrays (L_i, D).
         num_steps: common length N; ``None`` keeps the recorded samples (all L_i must then be equal).
         names: M distinct demonstration names (default ``demo_000, demo_001, ...``).
+        quats: optional M arrays (L_i, 4) of hand orientations (unit quaternions in
+            ``quat_order``); resampled by slerp, stored wxyz with continuous signs.
+        quat_order: ``"wxyz"`` or ``"xyzw"``; required with ``quats``.
+        flags: optional mapping name -> M arrays (L_i,) of per-sample flags (bool: nearest
+            sample when resampled; float: linear).
 
     Returns:
         The :class:`Demonstrations` (``durations`` = last minus first time stamp).
@@ -387,19 +486,62 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, 
             if ref and arr.shape[1] != ref[0].shape[1]:
                 raise InvalidInputError(f"{name}[{i}]", f"has {arr.shape[1]} columns, demonstration 0 has {ref[0].shape[1]}")
         ts.append(t), cs.append(c), qs.append(q)
+    rs = _orientations_of(quats, quat_order, ts)
+    fs = _flags_of(flags, ts)
     lengths = {t.size for t in ts}
     if num_steps is None:
         if len(lengths) > 1:
             raise InvalidInputError("num_steps", f"demonstrations have different lengths {sorted(lengths)}; give num_steps to resample")
         time = np.stack(ts)
-        return Demonstrations(time, np.stack(cs), np.stack(qs), names, time[:, -1] - time[:, 0])
+        return Demonstrations(time, np.stack(cs), np.stack(qs), names, time[:, -1] - time[:, 0],
+                              None if rs is None else np.stack(rs), _stack_flags(fs))
     out_t, out_c, out_q = [], [], []
-    for t, c, q in zip(ts, cs, qs):
+    out_r = None if rs is None else []
+    out_f = None if fs is None else {k: [] for k in fs}
+    u_new = np.linspace(0.0, 1.0, num_steps)
+    for i, (t, c, q) in enumerate(zip(ts, cs, qs)):
         nt, nc = resample(t, c, num_steps)
         _, nq = resample(t, q, num_steps)
         out_t.append(nt), out_c.append(nc), out_q.append(nq)
+        u = (t - t[0]) / (t[-1] - t[0])
+        if out_r is not None:
+            out_r.append(_slerp_columns(u_new, u, rs[i]))
+        for k in out_f or {}:
+            out_f[k].append(_resample_flag(u_new, u, fs[k][i]))
     time = np.stack(out_t)
-    return Demonstrations(time, np.stack(out_c), np.stack(out_q), names, time[:, -1] - time[:, 0])
+    return Demonstrations(time, np.stack(out_c), np.stack(out_q), names, time[:, -1] - time[:, 0],
+                          None if out_r is None else np.stack(out_r), _stack_flags(out_f))
+
+
+def _orientations_of(quats, order, ts: list) -> list | None:
+    if quats is None:
+        return None
+    if order is None:
+        raise InvalidInputError("quat_order", "quats are given but not their component order: set quat_order to "
+                                              "'wxyz' or 'xyzw'; it is never guessed")
+    check_order("quat_order", order)
+    r_list = _as_list("quats", quats)
+    if len(r_list) != len(ts):
+        raise InvalidInputError("quats", f"has {len(r_list)} demonstrations but times has {len(ts)}")
+    return [_check_quats(f"quats[{i}]", f"demo {i}", r, order, t.size) for i, (r, t) in enumerate(zip(r_list, ts))]
+
+
+def _flags_of(flags, ts: list) -> dict | None:
+    if flags is None:
+        return None
+    if not isinstance(flags, Mapping):
+        raise InvalidInputError("flags", f"must be a mapping name -> per-demonstration arrays, got {type(flags).__name__}")
+    out = {}
+    for k, seq in flags.items():
+        lst = _as_list(f"flags.{k}", seq)
+        if len(lst) != len(ts):
+            raise InvalidInputError(f"flags.{k}", f"has {len(lst)} demonstrations but times has {len(ts)}")
+        out[str(k)] = [_check_flag(f"flags.{k}", f"demo {i}", f, t.size) for i, (f, t) in enumerate(zip(lst, ts))]
+    return out
+
+
+def _stack_flags(flags: dict | None) -> dict | None:
+    return None if not flags else {k: np.stack(v) for k, v in flags.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -606,6 +748,34 @@ def _check_values(field: str, raw, what: str, arr: np.ndarray, ndim: int) -> np.
     return arr
 
 
+def _check_quats(field: str, where: str, quats, order: str, n: int) -> np.ndarray:
+    """Validated (n, 4) wxyz quaternions of one demonstration, signs made continuous."""
+    arr = np.asarray(quats)
+    if arr.shape != (n, 4):
+        raise InvalidInputError(field, f"{where}: orientations must be (samples, 4) = ({n}, 4), got shape {arr.shape}")
+    try:
+        wxyz = check_quaternion(field, arr, order)
+    except InvalidInputError as exc:
+        raise InvalidInputError(exc.field, f"{where}: {str(exc).split(': ', 1)[1]}") from None
+    return continuous_signs(wxyz)
+
+
+def _check_flag(field: str, where: str, flag, n: int) -> np.ndarray:
+    """One demonstration's (n,) flag: bool kept, anything else float64 and finite."""
+    arr = np.asarray(flag)
+    if arr.ndim == 2 and arr.shape[1] == 1:
+        arr = arr[:, 0]
+    if arr.shape != (n,):
+        raise InvalidInputError(field, f"{where}: a flag has one value per sample ({n},), got shape {arr.shape}")
+    if arr.dtype == np.bool_:
+        return arr
+    arr = arr.astype(np.float64)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        raise InvalidInputError(field, f"{where}: {int(bad.sum())} NaN/inf value(s); first at row {int(np.argmax(bad))}")
+    return arr
+
+
 def _source_of(source) -> DemoSource:
     if isinstance(source, DemoSource):
         return source
@@ -648,9 +818,22 @@ def _check_settings(src: DemoSource) -> None:
             raise InvalidInputError(name, f"must be a positive number of seconds, got {val!r}")
     if not isinstance(src.keys, Mapping):
         raise InvalidInputError("keys", f"must be a mapping field -> key, got {type(src.keys).__name__}")
-    unknown = sorted(set(src.keys) - {"time", "joints", "cartesian"})
+    unknown = sorted(set(src.keys) - {"time", "joints", "cartesian", "quats"})
     if unknown:
-        raise InvalidInputError(f"keys.{unknown[0]}", "unknown field; the fields are time, joints, cartesian")
+        raise InvalidInputError(f"keys.{unknown[0]}", "unknown field; the fields are time, joints, cartesian, quats")
+    if _files.key_or_none(dict(src.keys), "quats", None) is not None:
+        if src.quat_order is None:
+            raise InvalidInputError("quat_order", f"keys.quats = {src.keys['quats']!r} is given but not the component "
+                                                  "order of those quaternions: set quat_order to 'wxyz' or 'xyzw' (ROS, SciPy); "
+                                                  "it is never guessed")
+        check_order("quat_order", src.quat_order)
+    elif src.quat_order is not None:
+        check_order("quat_order", src.quat_order)
+    if not isinstance(src.flag_keys, Mapping):
+        raise InvalidInputError("flag_keys", f"must be a mapping flag name -> key, got {type(src.flag_keys).__name__}")
+    for name, key in src.flag_keys.items():
+        if not str(name) or _files.key_or_none({"k": key}, "k", None) is None:
+            raise InvalidInputError(f"flag_keys.{name}", f"needs a non-empty name and key, got {name!r}: {key!r}")
     if not isinstance(src.joint_columns, Mapping):
         raise InvalidInputError("joint_columns", f"must be a mapping column -> joint name, got {type(src.joint_columns).__name__}")
     if isinstance(src.min_demos, bool) or not isinstance(src.min_demos, (int, np.integer)) or src.min_demos < 1:
@@ -684,13 +867,13 @@ def _read_raw(src: DemoSource) -> list:
     fmt = formats[0]
     keys = dict(src.keys)
     if fmt == "csv":
-        return _files.read_csv(paths, keys, want_x, need_time, dict(src.joint_columns))
+        return _files.read_csv(paths, keys, want_x, need_time, dict(src.joint_columns), dict(src.flag_keys))
     per_file = []
     for p in paths:
         if fmt == "hdf5":
-            per_file.append(_files.read_hdf5(p, src.group, keys, want_x, need_time))
+            per_file.append(_files.read_hdf5(p, src.group, keys, want_x, need_time, dict(src.flag_keys)))
         else:
-            per_file.append(_files.read_npz(p, keys, want_x, need_time))
+            per_file.append(_files.read_npz(p, keys, want_x, need_time, dict(src.flag_keys)))
     if len(paths) > 1:  # several files: "<file stem>/<demo>"
         for p, raws in zip(paths, per_file):
             for r in raws:
@@ -771,6 +954,39 @@ def fk_positions(robot, joints) -> np.ndarray:
     return out.reshape(q.shape[:-1] + (3,))
 
 
+def fk_orientations(robot, joints, kin=None) -> np.ndarray:
+    """(..., 4) wxyz hand orientations of ``robot`` at the joint vectors ``joints`` (..., D).
+
+    The chain backend's pose FK (:meth:`jaxhybrid.pose_kinematics.PoseKinematics.fk_pose`),
+    vmapped over every joint vector and jitted once per call, in JAX's default float precision;
+    the result is renormalised in float64 and, for (M, N, D) joints, made sign-continuous along
+    each demonstration (axis -2).
+
+    Args:
+        robot: a :class:`jaxhybrid.robot.Robot`.
+        joints: (..., D) joint positions.
+        kin: its chain backend (default ``robot.chain()``).
+    """
+    import jax
+
+    from jaxhybrid.pose_kinematics import pose_kinematics
+
+    q = np.asarray(joints, dtype=np.float64)
+    if q.ndim == 0 or q.shape[-1] != robot.num_dofs:
+        raise InvalidInputError("joints", f"has shape {q.shape}, the last axis must be robot {robot.name!r}'s {robot.num_dofs} joints")
+    pkin = pose_kinematics(robot, kin)
+    flat = q.reshape(-1, q.shape[-1])
+    # the kinematic constants are closed over: the chain kernels fold them at trace time
+    fn = jax.jit(jax.vmap(lambda qi: pkin.fk_pose(qi)[1]))
+    out = np.asarray(fn(flat), dtype=np.float64)
+    out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    out = out.reshape(q.shape[:-1] + (4,))
+    if out.ndim >= 2:
+        seqs = out.reshape((-1,) + out.shape[-2:])
+        out = np.stack([continuous_signs(s) for s in seqs]).reshape(out.shape)
+    return out
+
+
 def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstrations:
     """Load, validate, time-normalise and resample a demonstration set.
 
@@ -832,6 +1048,9 @@ def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstra
         for what, arr in (("time", r.time), ("cartesian", r.cartesian)):
             if arr is not None and arr.shape[0] != n:
                 raise InvalidInputError(f"keys.{what}", f"{where}: {arr.shape[0]} {what} samples but {n} joint samples")
+        if r.quats is not None:
+            r.quats = _check_quats("keys.quats", where, r.quats, src.quat_order, n)
+        r.flags = {k: _check_flag(f"flag_keys.{k}", where, v, n) for k, v in r.flags.items()}
         if n < 3:
             raise InvalidInputError("keys.joints", f"{where}: needs at least 3 samples, got {n}")
         step = np.diff(r.time)
@@ -861,17 +1080,25 @@ def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstra
         if len(lengths) > 1:
             raise InvalidInputError("num_steps", f"{src.path}: demonstrations have different lengths ({min(lengths)} to {max(lengths)} samples); set num_steps to resample")
         n_out = next(iter(lengths))
-    times, joints, carts = [], [], []
+    times, joints, carts, quats = [], [], [], []
+    flags: dict = {k: [] for k in src.flag_keys}
     for r, span in zip(raws, spans):
         t = r.time - r.time[0]
         if n_out is None:  # keep the recorded samples
-            times.append(t), joints.append(r.joints), carts.append(r.cartesian)
+            times.append(t), joints.append(r.joints), carts.append(r.cartesian), quats.append(r.quats)
+            for k in flags:
+                flags[k].append(r.flags[str(k)])
             continue
         u_new = np.linspace(0.0, 1.0, int(n_out))
         u = t / span
         times.append(u_new * (duration if normalise else span))
         joints.append(_interp_columns(u_new, u, r.joints))
         carts.append(None if r.cartesian is None else _interp_columns(u_new, u, r.cartesian))
+        quats.append(None if r.quats is None else _slerp_columns(u_new, u, r.quats))
+        for k in flags:
+            flags[k].append(_resample_flag(u_new, u, r.flags[str(k)]))
     joints_arr = np.stack(joints)
     cart_arr = fk_positions(robot, joints_arr) if src.cartesian == "fk" else np.stack(carts)
-    return Demonstrations(np.stack(times), cart_arr, joints_arr, tuple(r.name for r in raws), recorded)
+    return Demonstrations(np.stack(times), cart_arr, joints_arr, tuple(r.name for r in raws), recorded,
+                          None if quats[0] is None else np.stack(quats),
+                          {str(k): np.stack(v) for k, v in flags.items()} or None)

@@ -281,6 +281,36 @@ def teacher_family(robot, family: str = "posture", task: str = "handshake", *, p
     return coman_teacher(robot, task, style=style, family=family, **kwargs)
 
 
+def teacher_demos(robot, teacher: Teacher, goal, num_demos: int = 4, *, spread: float = 0.04, seed: int = 0,
+                  orientation: bool = True):
+    """The teacher's demonstrations as :class:`~jaxhybrid.demos.Demonstrations`, with hand orientations.
+
+    ``time``, ``cartesian`` and ``joints`` are exactly those of :meth:`Teacher.demonstrations`
+    stacked (the arrays the paper reproduction uses, bit for bit); the demos are named
+    ``teacher0, teacher1, ...``. With ``orientation`` the hand orientation of every sample is added
+    as ``quats`` (M, N, 4) wxyz: the chain's pose FK of the joint motion
+    (:func:`jaxhybrid.demos.fk_orientations`, i.e. ``pose_kinematics(robot).fk_pose`` vmapped),
+    so that full-pose tasks can run on COMAN.
+
+    Args:
+        robot: the robot the teacher moves (COMAN, :func:`jaxhybrid.paper.coman.coman`).
+        teacher: e.g. :func:`coman_teacher` ``(robot, task)``.
+        goal, num_demos, spread, seed: as :meth:`Teacher.demonstrations`.
+        orientation: add ``quats``.
+
+    Returns:
+        ``(demos, goals)``: the :class:`~jaxhybrid.demos.Demonstrations` and the (M, 3) goals demonstrated.
+    """
+    from jaxhybrid.demos import fk_orientations, make_demonstrations
+
+    t, x, q, goals = teacher.demonstrations(goal, num_demos, spread=spread, seed=seed)
+    demos = make_demonstrations(list(t), list(x), list(q))
+    demos = demos._replace(names=tuple(f"teacher{k}" for k in range(len(t))))
+    if orientation:
+        demos = demos._replace(quats=fk_orientations(robot, demos.joints))
+    return demos, goals
+
+
 def demo_sets(robot, family: str, task: str = "handshake", *, num_sets: int = 3, num_demos: int = 6,
               goal=REFERENCE_GOAL, spread: float = 0.04, **kwargs):
     """``num_sets`` demonstration sets of a family: set ``i`` is demonstrator ``person = i`` with
