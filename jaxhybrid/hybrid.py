@@ -11,6 +11,13 @@ Work is split by what it depends on:
   joint DMP's own states (eq. 8, Algorithm 1 line 20) are a parallel ``vmap`` over steps; then the
   cost of eq. 14. Only the IK pass is sequential.
 
+Full-pose tasks (position + orientation, :mod:`jaxhybrid.qdmp`, :mod:`jaxhybrid.pose_ik`) use the
+same functions: a model fitted with ``orientation=True`` holds a 6-D pose DMP as its Cartesian DMP
+(tangent coordinates at the goal orientation), its problems carry the adapted path's orientations
+(``HybridProblem.quat``), the kinematics backend is a :class:`~jaxhybrid.pose_kinematics.PoseKinematics`,
+and the IK pass and the cost's per-step IK increments are the 6-D ones. J_e over the joint steps is
+unchanged. Position-only models keep every orientation field ``None`` and run the 3-row fast path.
+
 Shapes: N steps, D joints, P null-space parameters, H rollouts, B goals.
 """
 
@@ -32,6 +39,9 @@ from jaxhybrid.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass
 from jaxhybrid.kinematics import ChainKinematics
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
 from jaxhybrid.pdmp import pad_demos as _pad_demos
+from jaxhybrid.pose_kinematics import PoseKinematics
+from jaxhybrid.qdmp import pose_coordinates
+from jaxhybrid.quaternion import align_hemisphere, check_quaternion, make_continuous, quat_angle, quat_error, quat_exp, quat_multiply
 
 
 @dataclass(frozen=True)
@@ -50,6 +60,8 @@ class HybridConfig:
         goal_tolerance: a goal counts as reached (``reached`` of the rollout, baseline and
             :class:`~jaxhybrid.methods.AdaptResult`) when the executed hand ends within this
             distance of it (m; default 1 mm; finite and > 0).
+        goal_angle_tolerance_deg: for full-pose tasks, the hand must also end within this angle of
+            the goal orientation (degrees; default 0.5; finite and > 0).
     """
 
     num_components: int = 4
@@ -58,10 +70,14 @@ class HybridConfig:
     cost_feedback: bool = False
     exact_endpoint: bool = True
     goal_tolerance: float = 1e-3
+    goal_angle_tolerance_deg: float = 0.5
 
     def __post_init__(self):
         tol = positive("config.goal_tolerance", scalar("config.goal_tolerance", self.goal_tolerance))
         object.__setattr__(self, "goal_tolerance", float(tol))
+        atol = positive("config.goal_angle_tolerance_deg",
+                        scalar("config.goal_angle_tolerance_deg", self.goal_angle_tolerance_deg))
+        object.__setattr__(self, "goal_angle_tolerance_deg", float(atol))
 
 
 class HybridParams(NamedTuple):
@@ -70,17 +86,43 @@ class HybridParams(NamedTuple):
     gamma: jax.Array  # (3,) weights of J_e, J_l, J_s (eq. 14); paper (0.01, 0.1, 1)
     d_floor: jax.Array  # () relative floor rho of the step covariances D_n (costs.step_precisions)
     ik: IKParams
+    # () m/rad, weight of the rotational rows of the 6-D IK (full-pose tasks only; None: position only)
+    orientation_weight: jax.Array | None = None
 
 
-def make_hybrid_params(gamma=(0.01, 0.1, 1.0), d_floor: float = 1e-2, **ik_kwargs) -> HybridParams:
-    """Validated cost hyper-parameters; ``ik_kwargs`` go to :func:`jaxhybrid.ik.make_ik_params`."""
+#: Default weight of the orientation rows (m/rad) when a full-pose task gives none.
+DEFAULT_ORIENTATION_WEIGHT = 0.5
+
+
+def make_hybrid_params(gamma=(0.01, 0.1, 1.0), d_floor: float = 1e-2, *, orientation_weight: float | None = None,
+                       **ik_kwargs) -> HybridParams:
+    """Validated cost hyper-parameters; ``ik_kwargs`` go to :func:`jaxhybrid.ik.make_ik_params`.
+
+    ``orientation_weight`` (m/rad, >= 0) weighs the rotational rows of the 6-D IK of full-pose tasks
+    (:func:`jaxhybrid.pose_ik.make_pose_ik_params`); ``None`` uses :data:`DEFAULT_ORIENTATION_WEIGHT`
+    there and leaves the field out of position-only parameter pytrees.
+    """
     g = np.asarray(gamma, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g < 0):
         raise InvalidInputError("gamma", f"must be 3 finite non-negative weights, got {gamma}")
     if not np.isfinite(d_floor) or d_floor <= 0:
         raise InvalidInputError("d_floor", f"must be positive, got {d_floor}")
     dtype = jnp.result_type(float)  # float64 when jax_enable_x64 is on
-    return HybridParams(jnp.asarray(g, dtype), jnp.asarray(d_floor, dtype), make_ik_params(**ik_kwargs))
+    w = None
+    if orientation_weight is not None:
+        w = jnp.asarray(positive("orientation_weight", scalar("orientation_weight", orientation_weight),
+                                 allow_zero=True), dtype)
+    return HybridParams(jnp.asarray(g, dtype), jnp.asarray(d_floor, dtype), make_ik_params(**ik_kwargs), w)
+
+
+def pose_ik_params(params: HybridParams):
+    """The :class:`~jaxhybrid.pose_ik.PoseIKParams` of a full-pose task (damping as the 3-row IK)."""
+    from jaxhybrid.pose_ik import PoseIKParams
+
+    w = params.orientation_weight
+    if w is None:
+        w = jnp.asarray(DEFAULT_ORIENTATION_WEIGHT, params.ik.damping.dtype)
+    return PoseIKParams(params.ik.damping, params.ik.singular_threshold, jnp.asarray(w, params.ik.damping.dtype))
 
 
 class HybridModel(NamedTuple):
@@ -98,6 +140,9 @@ class HybridModel(NamedTuple):
     q_final_mean: jax.Array  # (D,) mean demonstrated final posture
     q_demo_mean: jax.Array  # (N, D) mean of the (time-normalised) joint demonstrations
     x_demo_mean: jax.Array  # (N, 3) mean of the Cartesian demonstrations
+    # full-pose models only (None otherwise); ``cart`` is then the 6-D pose DMP (qdmp)
+    quat_start: jax.Array | None = None  # (4,) wxyz hand orientation at q_start
+    quat_final_mean: jax.Array | None = None  # (4,) mean demonstrated final hand orientation (default goal)
 
 
 class HybridProblem(NamedTuple):
@@ -106,6 +151,18 @@ class HybridProblem(NamedTuple):
     goal: jax.Array  # (3,)
     path: jax.Array  # (N, 3) adapted Cartesian DMP (xi); path[0] = fk(q_start)
     q_start: jax.Array  # (D,) start posture of the IK pass and of the joint DMP
+    goal_quat: jax.Array | None = None  # (4,) wxyz goal orientation (full-pose tasks; None: position only)
+    quat: jax.Array | None = None  # (N, 4) wxyz orientations of the adapted pose path
+
+
+def is_pose(problem: HybridProblem) -> bool:
+    """Whether ``problem`` is a full-pose task (static: decided by the pytree structure)."""
+    return problem.quat is not None
+
+
+def position_fk(kin):
+    """The hand-position function ``q (D,) -> (3,)`` of a kinematics backend (3-row or pose)."""
+    return kin.chain.fk if isinstance(kin, PoseKinematics) else kin.fk
 
 
 class RolloutResult(NamedTuple):
@@ -122,7 +179,10 @@ class RolloutResult(NamedTuple):
     limit_violation: jax.Array  # () largest distance of the executed trajectory beyond a joint limit (rad)
     num_beyond_limits: jax.Array  # () samples of the executed trajectory with some joint beyond its limits
     ik_q: jax.Array | None = None  # (N, D) the IK pass at theta (only with ``store_ik=True``)
-    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance
+    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance (and the angle, full pose)
+    ee_quat: jax.Array | None = None  # (N, 4) executed hand orientations (full-pose tasks)
+    angle_error: jax.Array | None = None  # () rad, executed final orientation vs the goal orientation
+    path_angle_rms: jax.Array | None = None  # () rad, RMS angle between executed and adapted path orientations
 
 
 def _default_dtype():
@@ -131,7 +191,7 @@ def _default_dtype():
 
 def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upper, d_floor, *,
                      num_components: int = 4, em_config: EMConfig = EMConfig(),
-                     demo_weights=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+                     demo_weights=None, quats=None, quat_start=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Pure core of :func:`fit_model` (jit with ``num_components``/``em_config`` static; vmappable).
 
     Args:
@@ -143,16 +203,30 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
             both GMM fits and the demonstrations' means; demos padded by
             :func:`jaxhybrid.pdmp.pad_demos` with weight-0 copies fit exactly as the unpadded ones,
             so one compile serves every M of a bucket.
+        quats: optional (M, N, 4) wxyz hand orientations (unit, sign-continuous per demo): a full-pose
+            model, whose Cartesian DMP is the 6-D pose DMP of :mod:`jaxhybrid.qdmp` (``p_cart`` then
+            has 6 dimensions); ``quat_start`` (4,) is the hand orientation at ``q_start``.
 
     Folds of a leave-one-out evaluation stack as a leading axis of every array argument
     (``jax.vmap(fit_model_arrays, in_axes=(None, None, 0, 0, ...))``): all folds fit in one call.
     """
-    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart, num_components=num_components, em_config=em_config,
+    cart_data = cart if quats is None else pose_coordinates(cart, quats)
+    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart_data, num_components=num_components, em_config=em_config,
                                        demo_weights=demo_weights)
     joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config,
                                          demo_weights=demo_weights)
-    model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor, demo_weights)
+    model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor, demo_weights,
+                      quats=quats, quat_start=quat_start)
     return model, (cart_info, joint_info)
+
+
+def mean_quat(quats, weights=None):
+    """(4,) normalised (weighted) mean of unit quaternions (M, 4) after aligning each to the first
+    one's hemisphere: the chordal mean, accurate for orientations a few tens of degrees apart."""
+    aligned = align_hemisphere(quats, quats[0])
+    w = jnp.ones(quats.shape[:1], quats.dtype) if weights is None else jnp.asarray(weights, quats.dtype)
+    total = jnp.sum(w[:, None] * aligned, axis=0)
+    return total / jnp.linalg.norm(total)
 
 
 def _demo_mean(a, demo_weights):
@@ -165,7 +239,7 @@ def _demo_mean(a, demo_weights):
 
 
 def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor,
-              demo_weights=None) -> HybridModel:
+              demo_weights=None, *, quats=None, quat_start=None) -> HybridModel:
     """The goal-independent precomputation on top of the two fitted probabilistic DMPs."""
     p_joint = joint_dmp.params
     precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, d_floor)
@@ -182,6 +256,8 @@ def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper,
         q_final_mean=_demo_mean(joints[:, -1], demo_weights),
         q_demo_mean=_demo_mean(joints, demo_weights),
         x_demo_mean=_demo_mean(cart, demo_weights),
+        quat_start=quat_start,
+        quat_final_mean=None if quats is None else mean_quat(quats[:, -1], demo_weights),
     )
 
 
@@ -221,7 +297,7 @@ def _check_demo_values(field_name: str, arr: np.ndarray, names: tuple) -> None:
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
               params: HybridParams | None = None, dmp_kwargs=None,
-              pad_demos: bool = True) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+              pad_demos: bool = True, orientation: bool = False) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Fit both probabilistic DMPs and precompute what no rollout changes (eager, validated).
 
     Arrays keep the default float dtype (float64 when ``jax_enable_x64`` is on). Most users want
@@ -240,12 +316,16 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
             (:func:`jaxhybrid.pdmp.pad_demos`) before the jitted fits, so that M = 3 and 4 (or
             5..8) share one compile; the fit equals the unpadded one to float round-off.
             ``False`` fits the M demonstrations as they are (one compile per M).
+        orientation: a full-pose model: ``demos.quats`` (M, N, 4, wxyz) are fitted jointly with the
+            positions by one GMM (:mod:`jaxhybrid.qdmp`); ``kin`` must then be a
+            :class:`~jaxhybrid.pose_kinematics.PoseKinematics` of at least 6 DoF.
 
     Returns:
         The model and the EM diagnostics of the Cartesian and the joint GMM.
     """
     params = params or make_hybrid_params()
     time, cart, joints = check_demo_arrays(demos, robot)
+    quats = check_demo_quats(demos, kin) if orientation else None
     dt = float(np.median(np.diff(time, axis=-1)))
     if not np.isfinite(tau) or tau <= 0:
         raise InvalidInputError("tau", f"must be positive, got {tau}")
@@ -258,7 +338,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     if hasattr(robot, "check_posture"):
         robot.check_posture(q0, "q_start")  # within the joint limits (names the joints)
     dmp_kwargs = dict(dmp_kwargs or {})
-    p_cart = make_dmp_params(3, tau=tau, dt=dt, **dmp_kwargs)
+    p_cart = make_dmp_params(3 if quats is None else 6, tau=tau, dt=dt, **dmp_kwargs)
     p_joint = make_dmp_params(robot.num_dofs, tau=tau, dt=dt, **dmp_kwargs)
     dtype = _default_dtype()
     q0 = jnp.asarray(q0, dtype)
@@ -270,16 +350,25 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
                                                   "samples of the demonstrations")
     weights = None
     if pad_demos:  # weight-0 copies up to a power of two: one compile per bucket of M, same fit
-        (cart, joints), weights = _pad_demos(cart, joints)
+        if quats is None:
+            (cart, joints), weights = _pad_demos(cart, joints)
+        else:
+            (cart, joints, quats), weights = _pad_demos(cart, joints, quats)
         weights = jnp.asarray(weights, dtype)
     cart_j, joints_j = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
-    cart_dmp, cart_info = fit(p_cart, cart_j, num_components=int(config.num_components), em_config=config.em,
+    quats_j = None if quats is None else jnp.asarray(quats, dtype)
+    cart_data = cart_j if quats is None else _pose_coordinates_jit(cart_j, quats_j)
+    cart_dmp, cart_info = fit(p_cart, cart_data, num_components=int(config.num_components), em_config=config.em,
                               demo_weights=weights)
     joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em,
                                 demo_weights=weights)
     infos = (cart_info, joint_info)
-    model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, kin.fk(q0), jnp.asarray(robot.lower, dtype),
-                      jnp.asarray(robot.upper, dtype), params.d_floor, weights)
+    if quats is None:
+        x0, quat0 = kin.fk(q0), None
+    else:
+        x0, quat0 = kin.fk_pose(q0)
+    model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
+                      jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0)
     for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
@@ -288,6 +377,29 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
 
 #: One jitted :func:`fit_prob_dmp` shared by every eager caller (compiled once per shapes and settings).
 _fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
+_pose_coordinates_jit = jax.jit(pose_coordinates)
+
+
+def check_demo_quats(demos, kin) -> np.ndarray:
+    """Eager checks of a full-pose task: ``demos.quats`` present, (M, N, 4) wxyz unit quaternions
+    (made sign-continuous), and a :class:`~jaxhybrid.pose_kinematics.PoseKinematics` of >= 6 DoF."""
+    if not isinstance(kin, PoseKinematics):
+        raise InvalidInputError("kinematics", "a full-pose (orientation) task needs the chain backend with the hand "
+                                              f"orientation (jaxhybrid.pose_kinematics.pose_kinematics), got "
+                                              f"{type(kin).__name__}")
+    if kin.num_dofs < 6:
+        raise InvalidInputError("robot", f"an orientation goal needs at least 6 DoF (3 position + 3 orientation); "
+                                         f"this robot has {kin.num_dofs}: use a position-only task")
+    quats = getattr(demos, "quats", None)
+    if quats is None:
+        raise InvalidInputError("demos.quats", "a full-pose (orientation) task needs the demonstrations' hand "
+                                               "orientations (load them with an orientation key and its stated "
+                                               "order, e.g. DemoSource(keys={'quats': ...}, quat_order='xyzw'))")
+    quats = check_quaternion("demos.quats", quats, "wxyz")
+    shape = np.shape(demos.cartesian)[:2] + (4,)
+    if quats.shape != shape:
+        raise InvalidInputError("demos.quats", f"expected {shape} (one orientation per sample), got {quats.shape}")
+    return np.stack([np.asarray(make_continuous(jnp.asarray(q))) for q in quats])
 
 
 def check_goals(goals, field_name: str = "goals") -> np.ndarray:
@@ -306,29 +418,51 @@ def _towards(aff: AffineRollout, start, goal, exact_endpoint: bool):
 
 
 def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = HybridConfig(), *,
-                 q_start: jax.Array | None = None, kin=None) -> HybridProblem:
+                 q_start: jax.Array | None = None, kin=None, goal_quat: jax.Array | None = None) -> HybridProblem:
     """The adapted Cartesian DMP towards ``goal`` (3,) from the start hand position (pure).
 
     ``q_start`` (D,) replaces the model's start posture (no refit needed); then ``kin`` gives its
     hand position. Goals are checked eagerly when concrete (shape always, finiteness when not traced).
+
+    Full-pose models (``model.quat_start`` set): ``goal_quat`` (4,) wxyz is the goal orientation
+    (default: the mean demonstrated final orientation ``model.quat_final_mean``); the pose DMP runs
+    in the tangent space at the goal orientation (:mod:`jaxhybrid.qdmp`), its attractor placed so
+    that the path ends exactly on the goal pose, and the problem carries the path's orientations.
     """
     goal = jnp.asarray(goal)
     if goal.shape != (3,):
         raise InvalidInputError("goal", f"expected shape (3,), got {goal.shape}")
     if not isinstance(goal, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(goal))):
         raise InvalidInputError("goal", f"contains NaN/inf: {np.asarray(goal).tolist()}")
+    pose = model.quat_start is not None
+    if goal_quat is not None and not pose:
+        raise InvalidInputError("goal_quat", "the model is position-only (fitted without orientation); "
+                                             "fit it with orientation=True for orientation goals")
     if q_start is None:
-        q0, x0 = model.q_start, model.x_start
+        q0, x0, quat0 = model.q_start, model.x_start, model.quat_start
     else:
         if kin is None:
             raise InvalidInputError("kin", "a kinematics backend is needed with q_start (for its hand position)")
         q0 = jnp.asarray(q_start, model.q_start.dtype)
         if q0.shape != model.q_start.shape:
             raise InvalidInputError("q_start", f"expected shape {model.q_start.shape}, got {q0.shape}")
-        x0 = kin.fk(q0)
+        if pose:
+            x0, quat0 = kin.fk_pose(q0)
+        else:
+            x0, quat0 = position_fk(kin)(q0), None
     goal = goal.astype(x0.dtype)
-    path = _towards(model.cart_affine, x0, goal, config.exact_endpoint)
-    return HybridProblem(goal=goal, path=path, q_start=q0)
+    if not pose:
+        path = _towards(model.cart_affine, x0, goal, config.exact_endpoint)
+        return HybridProblem(goal=goal, path=path, q_start=q0)
+    g_quat = model.quat_final_mean if goal_quat is None else jnp.asarray(goal_quat, x0.dtype)
+    if g_quat.shape != (4,):
+        raise InvalidInputError("goal_quat", f"expected shape (4,) (wxyz), got {g_quat.shape}")
+    g_quat = align_hemisphere(g_quat, quat0)
+    start6 = jnp.concatenate([x0, quat_error(quat0, g_quat)])
+    goal6 = jnp.concatenate([goal, jnp.zeros(3, x0.dtype)])
+    path6 = _towards(model.cart_affine, start6, goal6, config.exact_endpoint)
+    quat = quat_multiply(quat_exp(path6[:, 3:]), g_quat)
+    return HybridProblem(goal=goal, path=path6[:, :3], q_start=q0, goal_quat=g_quat, quat=quat)
 
 
 def nullspace_inputs(model: HybridModel, nullspace) -> jax.Array:
@@ -337,6 +471,65 @@ def nullspace_inputs(model: HybridModel, nullspace) -> jax.Array:
     if getattr(nullspace, "indexed", False):
         return jnp.arange(model.joint.phase.shape[0], dtype=model.joint.phase.dtype)
     return model.joint.phase
+
+
+def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspace, params: HybridParams,
+                 config: HybridConfig, *, store_trajectory: bool):
+    """The IK pass along the problem's path (eq. 6): the 3-row pass, or the 6-D pass of a full-pose task.
+
+    Returns an :class:`~jaxhybrid.ik.IKResult` or a :class:`~jaxhybrid.pose_ik.PoseIKResult` (both have
+    ``q_final``, ``q``, ``final_error``, ``min_sigma``).
+    """
+    inputs, dt = nullspace_inputs(model, nullspace), model.joint.params.dt
+    if not is_pose(problem):
+        return ik_pass(kin, problem.q_start, problem.path, theta, nullspace, inputs, dt, params.ik,
+                       feedback=config.ik_feedback, store_trajectory=store_trajectory)
+    from jaxhybrid.pose_ik import PoseIKConfig, pose_ik_pass
+
+    return pose_ik_pass(kin, problem.q_start, problem.path, problem.quat, theta, nullspace, inputs, dt,
+                        pose_ik_params(params), PoseIKConfig(feedback=config.ik_feedback),
+                        store_trajectory=store_trajectory)
+
+
+def task_ik_pass_batch(kin, model: HybridModel, problem: HybridProblem, thetas, nullspace, params: HybridParams,
+                       config: HybridConfig):
+    """:func:`task_ik_pass` for H thetas (H, P) at once (no trajectory), batch on the last axis inside."""
+    inputs, dt = nullspace_inputs(model, nullspace), model.joint.params.dt
+    if not is_pose(problem):
+        return ik_pass_batch(kin, problem.q_start, problem.path, thetas, nullspace, inputs, dt, params.ik,
+                             feedback=config.ik_feedback)
+    from jaxhybrid.pose_ik import PoseIKConfig, pose_ik_pass_batch
+
+    return pose_ik_pass_batch(kin, problem.q_start, problem.path, problem.quat, thetas, nullspace, inputs, dt,
+                              pose_ik_params(params), PoseIKConfig(feedback=config.ik_feedback))
+
+
+class HandScores(NamedTuple):
+    """Hand-side scores of an executed joint trajectory (orientation fields None for position tasks)."""
+
+    ee: jax.Array  # (N, 3)
+    goal_error: jax.Array  # () m
+    cartesian_rms: jax.Array  # () m, RMS distance to the adapted path
+    reached: jax.Array  # () bool
+    ee_quat: jax.Array | None = None  # (N, 4)
+    angle_error: jax.Array | None = None  # () rad
+    path_angle_rms: jax.Array | None = None  # () rad
+
+
+def hand_scores(kin, problem: HybridProblem, q: jax.Array, config: HybridConfig) -> HandScores:
+    """The executed hand path of ``q`` (N, D) against the problem's goal and adapted path (pure)."""
+    if is_pose(problem):
+        ee, ee_quat = jax.vmap(kin.fk_pose)(q)
+    else:
+        ee, ee_quat = jax.vmap(position_fk(kin))(q), None
+    goal_error = jnp.linalg.norm(ee[-1] - problem.goal)
+    rms = jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1)))
+    if ee_quat is None:
+        return HandScores(ee, goal_error, rms, goal_error <= config.goal_tolerance)
+    angle = quat_angle(ee_quat[-1], problem.goal_quat)
+    path_angle = jnp.sqrt(jnp.mean(quat_angle(ee_quat, problem.quat) ** 2))
+    reached = (goal_error <= config.goal_tolerance) & (angle <= np.radians(config.goal_angle_tolerance_deg))
+    return HandScores(ee, goal_error, rms, reached, ee_quat, angle, path_angle)
 
 
 def _limit_scores(q, lower, upper):
@@ -350,8 +543,7 @@ def evaluate_rollout(kin, model: HybridModel, problem: HybridProblem, theta: jax
 
     ``store_ik`` keeps the IK pass's joint trajectory in ``ik_q``.
     """
-    ik = ik_pass(kin, problem.q_start, problem.path, theta, nullspace, nullspace_inputs(model, nullspace),
-                 model.joint.params.dt, params.ik, feedback=config.ik_feedback, store_trajectory=store_ik)
+    ik = task_ik_pass(kin, model, problem, theta, nullspace, params, config, store_trajectory=store_ik)
     res = _rollout_from_joint_goal(kin, model, problem, theta, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config)
     return res._replace(ik_q=ik.q) if store_ik else res
 
@@ -360,34 +552,47 @@ def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, i
     inputs, dt = nullspace_inputs(model, nullspace), model.joint.params.dt
     q = _towards(model.joint_affine, problem.q_start, joint_goal, config.exact_endpoint)  # (N, D) joint DMP towards g_q*
     q_prev = q[:-1]
-    if config.cost_feedback:
-        dxi = problem.path[1:] - jax.vmap(kin.fk)(q_prev)
-    else:
-        dxi = problem.path[1:] - problem.path[:-1]
     null_vel = jax.vmap(nullspace.velocity, in_axes=(None, 0, 0))(theta, inputs[1:], q_prev)
-    if isinstance(kin, ChainKinematics):  # all steps at once on per-joint entries (see ik.ik_increments)
-        dq_ik, sigma = ik_increments(kin, q_prev, dxi, null_vel, dt, params.ik)
+    if is_pose(problem):  # the 6-D step from the joint DMP's own states (eq. 8 on the full pose)
+        from jaxhybrid.pose_ik import pose_ik_increments
+
+        if config.cost_feedback:
+            pos, quat = jax.vmap(kin.fk_pose)(q_prev)
+            r_pos, r_rot = problem.path[1:] - pos, quat_error(problem.quat[1:], quat)
+        else:
+            r_pos, r_rot = problem.path[1:] - problem.path[:-1], quat_error(problem.quat[1:], problem.quat[:-1])
+        dq_ik, sigma = pose_ik_increments(kin, q_prev, r_pos, r_rot, null_vel, dt, pose_ik_params(params))
     else:
-        dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt, params.ik)
+        if config.cost_feedback:
+            dxi = problem.path[1:] - jax.vmap(kin.fk)(q_prev)
+        else:
+            dxi = problem.path[1:] - problem.path[:-1]
+        if isinstance(kin, ChainKinematics):  # all steps at once on per-joint entries (see ik.ik_increments)
+            dq_ik, sigma = ik_increments(kin, q_prev, dxi, null_vel, dt, params.ik)
+        else:
+            dq_ik, sigma = jax.vmap(ik_increment, in_axes=(None, 0, 0, 0, None, None))(kin, q_prev, dxi, null_vel, dt,
+                                                                                         params.ik)
     mismatch = _costs.mismatch_cost(q[1:] - q_prev, dq_ik, model.precisions[1:])
     parts = _costs.hybrid_cost(
         params.gamma, mismatch, _costs.joint_limit_cost(q, model.lower, model.upper), _costs.smoothness_cost(q)
     )
-    ee = jax.vmap(kin.fk)(q)
+    hand = hand_scores(kin, problem, q, config)
     viol, num_beyond = _limit_scores(q, model.lower, model.upper)
-    goal_error = jnp.linalg.norm(ee[-1] - problem.goal)
     return RolloutResult(
         cost=parts,
         q=q,
-        ee=ee,
+        ee=hand.ee,
         joint_goal=joint_goal,
-        goal_error=goal_error,
-        reached=goal_error <= config.goal_tolerance,
+        goal_error=hand.goal_error,
+        reached=hand.reached,
         ik_goal_error=ik_error,
-        cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
+        cartesian_rms=hand.cartesian_rms,
         min_sigma=jnp.minimum(ik_sigma, jnp.min(sigma)),
         limit_violation=viol,
         num_beyond_limits=num_beyond,
+        ee_quat=hand.ee_quat,
+        angle_error=hand.angle_error,
+        path_angle_rms=hand.path_angle_rms,
     )
 
 
@@ -397,8 +602,7 @@ def batch_cost(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Arra
 
     Non-finite costs (never expected; a guard) become ``+inf`` so the search gives them no weight.
     """
-    ik = ik_pass_batch(kin, problem.q_start, problem.path, thetas, nullspace, nullspace_inputs(model, nullspace),
-                       model.joint.params.dt, params.ik, feedback=config.ik_feedback)
+    ik = task_ik_pass_batch(kin, model, problem, thetas, nullspace, params, config)
     res = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
         kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config
     )
@@ -414,8 +618,7 @@ def batch_cost_parts(kin, model: HybridModel, problem: HybridProblem, thetas: ja
     ``smoothness`` are J_e, J_l, J_s (eq. 11-13, unweighted) as computed. A
     :func:`jaxhybrid.search.run_search` on this cost keeps them per update (``SearchTrace.parts``).
     """
-    ik = ik_pass_batch(kin, problem.q_start, problem.path, thetas, nullspace, nullspace_inputs(model, nullspace),
-                       model.joint.params.dt, params.ik, feedback=config.ik_feedback)
+    ik = task_ik_pass_batch(kin, model, problem, thetas, nullspace, params, config)
     parts = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
         kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config).cost
     return parts._replace(total=jnp.where(jnp.isfinite(parts.total), parts.total, jnp.inf))
@@ -432,7 +635,10 @@ class BaselineResult(NamedTuple):
     cost: _costs.CostParts  # the hybrid cost of theta = 0, for reference
     limit_violation: jax.Array  # () rad
     num_beyond_limits: jax.Array  # ()
-    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance
+    reached: jax.Array | None = None  # () bool: goal_error <= config.goal_tolerance (and the angle, full pose)
+    ee_quat: jax.Array | None = None  # (N, 4) executed hand orientations (full-pose tasks)
+    angle_error: jax.Array | None = None  # () rad at the goal (full-pose tasks)
+    path_angle_rms: jax.Array | None = None  # () rad along the adapted path (full-pose tasks)
 
 
 def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params: HybridParams,
@@ -443,22 +649,23 @@ def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params:
     IK pass at that theta instead: the ``joint_prior`` comparator is this function.
     """
     theta0 = jnp.zeros((nullspace.num_params,), model.q_start.dtype) if theta is None else theta
-    ik = ik_pass(kin, problem.q_start, problem.path, theta0, nullspace, nullspace_inputs(model, nullspace),
-                 model.joint.params.dt, params.ik, feedback=config.ik_feedback, store_trajectory=True)
-    ee = jax.vmap(kin.fk)(ik.q)
+    ik = task_ik_pass(kin, model, problem, theta0, nullspace, params, config, store_trajectory=True)
+    hand = hand_scores(kin, problem, ik.q, config)
     # the hybrid cost of theta = 0, from the same IK pass (its last state is g_q*(0))
     hybrid_at_zero = _rollout_from_joint_goal(kin, model, problem, theta0, ik.q_final, ik.final_error, ik.min_sigma,
                                               nullspace, params, config)
     viol, num_beyond = _limit_scores(ik.q, model.lower, model.upper)
-    goal_error = jnp.linalg.norm(ee[-1] - problem.goal)
     return BaselineResult(
         q=ik.q,
-        ee=ee,
-        goal_error=goal_error,
-        reached=goal_error <= config.goal_tolerance,
-        cartesian_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
+        ee=hand.ee,
+        goal_error=hand.goal_error,
+        reached=hand.reached,
+        cartesian_rms=hand.cartesian_rms,
         min_sigma=ik.min_sigma,
         cost=hybrid_at_zero.cost,
         limit_violation=viol,
         num_beyond_limits=num_beyond,
+        ee_quat=hand.ee_quat,
+        angle_error=hand.angle_error,
+        path_angle_rms=hand.path_angle_rms,
     )

@@ -115,7 +115,12 @@ class AdaptResult(NamedTuple):
         reached: () bool, ``goal_error <= config.goal_tolerance`` (:class:`~jaxhybrid.hybrid.HybridConfig`,
             default 1 mm). An unreachable goal gives a finite result with ``reached = False``;
             :meth:`~jaxhybrid.policy.HybridPolicy.adapt` then warns (``GoalNotReachedWarning``). ``None``
-            from a method that does not set it (``adapt`` fills it in from ``goal_error``).
+            from a method that does not set it (``adapt`` fills it in from ``goal_error``). Full-pose
+            tasks also need the final orientation within ``config.goal_angle_tolerance_deg``.
+        ee_quat: (N, 4) executed hand orientations, wxyz (full-pose tasks; else ``None``).
+        goal_angle_error: () angle (rad) between the final hand orientation and the goal's.
+        path_angle_rms: () RMS angle (rad) between the executed and the adapted path orientations.
+        goal_quat: (4,) the goal orientation used (wxyz).
     """
 
     q: jax.Array
@@ -132,6 +137,10 @@ class AdaptResult(NamedTuple):
     trace: jax.Array
     min_sigma: jax.Array
     reached: Any = None
+    ee_quat: Any = None
+    goal_angle_error: Any = None
+    path_angle_rms: Any = None
+    goal_quat: Any = None
 
 
 MethodFn = Callable[[MethodContext, hybrid.HybridModel, hybrid.HybridProblem, jax.Array], AdaptResult]
@@ -171,7 +180,9 @@ def _from_rollout(res: hybrid.RolloutResult, problem, theta, initial_cost, trace
     return AdaptResult(q=res.q, ee=res.ee, path=problem.path, ik_q=ik_q, theta=theta, goal_error=res.goal_error,
                        path_rms=res.cartesian_rms, limit_violation=res.limit_violation,
                        num_beyond_limits=res.num_beyond_limits, cost=res.cost, initial_cost=initial_cost,
-                       trace=trace, min_sigma=res.min_sigma, reached=res.reached)
+                       trace=trace, min_sigma=res.min_sigma, reached=res.reached, ee_quat=res.ee_quat,
+                       goal_angle_error=res.angle_error, path_angle_rms=res.path_angle_rms,
+                       goal_quat=problem.goal_quat)
 
 
 def _from_ik(base: hybrid.BaselineResult, problem, theta) -> AdaptResult:
@@ -179,7 +190,9 @@ def _from_ik(base: hybrid.BaselineResult, problem, theta) -> AdaptResult:
     return AdaptResult(q=base.q, ee=base.ee, path=problem.path, ik_q=base.q, theta=theta, goal_error=base.goal_error,
                        path_rms=base.cartesian_rms, limit_violation=base.limit_violation,
                        num_beyond_limits=base.num_beyond_limits, cost=base.cost, initial_cost=base.cost.total,
-                       trace=base.cost.total[None], min_sigma=base.min_sigma, reached=base.reached)
+                       trace=base.cost.total[None], min_sigma=base.min_sigma, reached=base.reached,
+                       ee_quat=base.ee_quat, goal_angle_error=base.angle_error, path_angle_rms=base.path_angle_rms,
+                       goal_quat=problem.goal_quat)
 
 
 def _zeros(ctx: MethodContext, model) -> jax.Array:

@@ -131,7 +131,8 @@ class HybridPolicy:
             num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
             em: EMConfig = EMConfig(max_iter=300, tol=1e-3), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
-            dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL) -> "HybridPolicy":
+            dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL, orientation: bool = False,
+            orientation_weight: float | None = None) -> "HybridPolicy":
         """Fit both probabilistic DMPs on ``demos`` for ``robot`` (eager; validated before any compile).
 
         Args:
@@ -149,6 +150,11 @@ class HybridPolicy:
             params, config, settings: cost hyper-parameters, static problem settings, method settings.
             duplicate_rtol: demos closer than this (relative to the data's extent, in both spaces)
                 are reported as near-identical (:func:`jaxhybrid.demos.find_duplicate_demos`).
+            orientation: a full-pose task: the demos' hand orientations (``demos.quats``, wxyz) are
+                fitted jointly with the positions (:mod:`jaxhybrid.qdmp`), goals get an orientation
+                and the IK is the 6-D one (:mod:`jaxhybrid.pose_ik`; chain backend, >= 6 DoF).
+            orientation_weight: m/rad weight of the orientation rows of the 6-D IK (default
+                :data:`jaxhybrid.hybrid.DEFAULT_ORIENTATION_WEIGHT`); only with ``orientation``.
 
         Warns:
             DataWarning: fk(q_start) more than 1 cm from the demos' Cartesian start; durations that
@@ -159,12 +165,23 @@ class HybridPolicy:
             Every warning is also kept in ``info["warnings"]``.
         """
         hybrid.check_demo_arrays(demos, robot)
+        if not isinstance(orientation, bool):
+            raise InvalidInputError("orientation", f"must be True or False, got {orientation!r}")
         if config is None:
             config = hybrid.HybridConfig(num_components=num_components, em=em)
         settings = settings or _methods.MethodSettings()
-        params = params or hybrid.make_hybrid_params()
+        if orientation_weight is not None and not orientation:
+            raise InvalidInputError("orientation_weight", "applies to full-pose tasks only (orientation=True)")
+        if params is None:
+            params = hybrid.make_hybrid_params(orientation_weight=orientation_weight)
+        elif orientation_weight is not None:
+            params = params._replace(orientation_weight=hybrid.make_hybrid_params(
+                orientation_weight=orientation_weight).orientation_weight)
         if kinematics not in KINEMATICS:
             raise UnknownNameError("kinematics backend", kinematics, KINEMATICS)
+        if orientation and kinematics != "chain":
+            raise InvalidInputError("kinematics", f"full-pose (orientation) tasks run on the 'chain' backend, got "
+                                                  f"{kinematics!r}")
         log: list[str] = []
         durations = _durations(demos)
         time = np.asarray(demos.time, float)
@@ -206,10 +223,27 @@ class HybridPolicy:
             _warn(f"fk(q_start) is {gap * 100:.1f} cm from the demonstrations' mean Cartesian start "
                   f"(q_start from {q_source}); the adapted path starts at fk(q_start)", log)
         kin = make_kinematics(robot, kinematics)
+        angle_gap = None
+        if orientation:
+            kin = _pose_kinematics(robot, kin)
+            quats = hybrid.check_demo_quats(demos, kin)  # also refuses < 6 DoF, naming the robot
+            if robot.num_dofs == 6:
+                from jaxhybrid.pose_ik import NoNullSpaceWarning
+
+                _warn("the robot has exactly 6 DoF: a full-pose task uses them all, so no null space is left to "
+                      "explore (theta has no effect on the IK pass)", log, NoNullSpaceWarning)
+            from jaxhybrid.quaternion import quat_angle
+
+            quat0 = np.asarray(kin.fk_pose(jnp.asarray(q0))[1], float)
+            demo_q0 = np.asarray(hybrid.mean_quat(jnp.asarray(quats[:, 0])), float)
+            angle_gap = float(np.degrees(quat_angle(quat0, demo_q0)))
+            if angle_gap > 5.0:
+                _warn(f"the hand orientation at q_start is {angle_gap:.1f} degrees from the demonstrations' mean start "
+                      f"orientation (q_start from {q_source}); the adapted pose path starts at fk(q_start)", log)
         from jaxhybrid.gmm import warn_if_degenerate
 
         model, (cart_info, joint_info) = hybrid.fit_model(demos, robot, kin, q_start=q0, tau=float(tau), config=config,
-                                                          params=params, dmp_kwargs=dmp_kwargs)
+                                                          params=params, dmp_kwargs=dmp_kwargs, orientation=orientation)
         for what, inf in (("Cartesian GMM", cart_info), ("joint GMM", joint_info)):
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -223,6 +257,7 @@ class HybridPolicy:
             "tau": float(tau), "tau_source": tau_source, "dt": dt, "num_demos": int(time.shape[0]),
             "num_steps": int(time.shape[1]), "q_start": q0.tolist(), "q_start_source": q_source,
             "start_gap_m": gap, "durations_s": durations.tolist(), "warnings": log,
+            "orientation": bool(orientation), "start_angle_gap_deg": angle_gap,
             "em": {name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter)}
                    for name, i in (("cartesian", cart_info), ("joint", joint_info))},
         }
@@ -239,17 +274,38 @@ class HybridPolicy:
         """The :class:`~jaxhybrid.methods.MethodContext` of this policy (for the functional API)."""
         return _methods.MethodContext(self.kin, self.nullspace, self.params, self.config, settings or self.settings)
 
-    def problem(self, goal, start=None) -> hybrid.HybridProblem:
-        """The eager, validated :class:`~jaxhybrid.hybrid.HybridProblem` of one goal (3,)."""
+    @property
+    def orientation(self) -> bool:
+        """Whether this is a full-pose policy (goals have an orientation)."""
+        return self.model.quat_start is not None
+
+    def problem(self, goal, start=None, goal_quat=None) -> hybrid.HybridProblem:
+        """The eager, validated :class:`~jaxhybrid.hybrid.HybridProblem` of one goal (3,)
+        (full-pose policies: and one goal orientation (4,) wxyz; default the demos' mean final one)."""
         goal = hybrid.check_goals(goal, "goal")
         if goal.ndim != 1:
             raise InvalidInputError("goal", f"expected shape (3,), got {goal.shape}")
         dtype = self.model.q_start.dtype
+        gq = None if goal_quat is None else jnp.asarray(self._check_goal_quats(goal_quat, 1)[0], dtype)
         if start is None:
-            return hybrid.make_problem(self.model, jnp.asarray(goal, dtype), self.config)
+            return hybrid.make_problem(self.model, jnp.asarray(goal, dtype), self.config, goal_quat=gq)
         q = self._check_start(start)
         return hybrid.make_problem(self.model, jnp.asarray(goal, dtype), self.config, q_start=jnp.asarray(q, dtype),
-                                   kin=self.kin)
+                                   kin=self.kin, goal_quat=gq)
+
+    def _check_goal_quats(self, goal_quat, num_goals: int) -> np.ndarray:
+        """(B, 4) validated wxyz goal orientations for B goals (one (4,) serves them all)."""
+        if not self.orientation:
+            raise InvalidInputError("goal_quat", "this policy is position-only; fit it with orientation=True for "
+                                                 "orientation goals")
+        from jaxhybrid.quaternion import check_quaternion
+
+        gq = check_quaternion("goal_quat", goal_quat, "wxyz")
+        if gq.ndim == 1:
+            gq = np.broadcast_to(gq, (num_goals, 4))
+        if gq.shape != (num_goals, 4):
+            raise InvalidInputError("goal_quat", f"expected (4,) or ({num_goals}, 4) (one per goal), got {gq.shape}")
+        return gq
 
     def _check_start(self, start) -> np.ndarray:
         q = np.asarray(start, dtype=float)
@@ -272,11 +328,14 @@ class HybridPolicy:
         return self._compiled[cache_key]
 
     def adapt(self, goal, key=None, *, start=None, method: str = "hybrid",
-              settings: _methods.MethodSettings | None = None) -> _methods.AdaptResult:
+              settings: _methods.MethodSettings | None = None, goal_quat=None) -> _methods.AdaptResult:
         """Adapt to a new Cartesian goal with a registered method.
 
         Args:
             goal: (3,) Cartesian goal, or (B, 3) goals (then the result has a leading axis B).
+            goal_quat: full-pose policies only: (4,) or (B, 4) goal orientations, unit quaternions in
+                **wxyz** order (MuJoCo's; convert ROS/SciPy xyzw with
+                :func:`jaxhybrid.quaternion.from_xyzw`); default the demos' mean final orientation.
             key: PRNG key (default ``jax.random.key(0)``); split over the B goals.
             start: (D,) start posture (default: the policy's); no refit is needed.
             method: a name of :func:`jaxhybrid.methods.registered_methods`.
@@ -294,10 +353,12 @@ class HybridPolicy:
         _methods.get_method(method)  # unknown names fail before anything is built
         goals = hybrid.check_goals(goal, "goal")
         key = jax.random.key(0) if key is None else key
+        gqs = None if goal_quat is None else self._check_goal_quats(goal_quat, 1 if goals.ndim == 1 else len(goals))
         if goals.ndim == 1:
-            res = self.compiled(method, settings)(self.model, self.problem(goals, start), key)
+            res = self.compiled(method, settings)(self.model, self.problem(goals, start, None if gqs is None else gqs[0]),
+                                                  key)
         else:
-            probs = [self.problem(g, start) for g in goals]
+            probs = [self.problem(g, start, None if gqs is None else gqs[i]) for i, g in enumerate(goals)]
             problems = jax.tree.map(lambda *a: jnp.stack(a), *probs)
             res = self.compiled(method, settings, batched=True)(self.model, problems, jax.random.split(key, len(goals)))
         res = jax.tree.map(np.asarray, jax.device_get(res))
@@ -309,13 +370,16 @@ class HybridPolicy:
         if res.reached is None:
             res = res._replace(reached=np.asarray(res.goal_error) <= tol)
         flags, errors = np.atleast_1d(res.reached), np.atleast_1d(res.goal_error)
+        angles = None if res.goal_angle_error is None else np.degrees(np.atleast_1d(res.goal_angle_error))
         viol, beyond = np.atleast_1d(res.limit_violation), np.atleast_1d(res.num_beyond_limits)
         for i in np.flatnonzero(~flags.astype(bool)):
             goal = np.atleast_2d(goals)[i]
             limits = (f"; the joints go up to {float(viol[i]):.3g} rad beyond their limits in {int(beyond[i])} samples"
                       if float(viol[i]) > 0 else "")
+            angle = ("" if angles is None else f" and {float(angles[i]):.3f} degrees from its orientation "
+                                               f"(goal_angle_tolerance_deg {self.config.goal_angle_tolerance_deg:g})")
             warnings.warn(f"goal {int(i)} {np.round(goal, 4).tolist()} not reached by method {method!r}: the hand ends "
-                          f"{float(errors[i]) * 1e3:.3f} mm from it (goal_tolerance {tol * 1e3:g} mm){limits}; "
+                          f"{float(errors[i]) * 1e3:.3f} mm from it (goal_tolerance {tol * 1e3:g} mm){angle}{limits}; "
                           "result.reached is False", GoalNotReachedWarning, stacklevel=3)
         return res
 
@@ -327,7 +391,8 @@ class HybridPolicy:
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
         arrays = {}
-        for prefix, tree in (("model", self.model), ("params", self.params), ("kin", self.kin)):
+        chain = self.kin.chain if self.orientation else self.kin
+        for prefix, tree in (("model", self.model), ("params", self.params), ("kin", chain)):
             if prefix == "kin" and self.kinematics != "chain":
                 continue
             for kp, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
@@ -335,14 +400,17 @@ class HybridPolicy:
         header = {
             "format": FORMAT, "version": FORMAT_VERSION,
             "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
-                       "num_dofs": self.num_dofs, "num_components": int(self.config.num_components)},
+                       "num_dofs": self.num_dofs, "num_components": int(self.config.num_components),
+                       "orientation": self.orientation},
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
-                       "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance},
+                       "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance,
+                       "goal_angle_tolerance_deg": self.config.goal_angle_tolerance_deg},
             "settings": dataclasses.asdict(self.settings),
             "nullspace": self.nullspace_spec, "kinematics": self.kinematics,
-            "kin_static": {"joint_types": list(getattr(self.kin, "joint_types", ())),
-                           "joint_names": list(getattr(self.kin, "joint_names", ()))},
+            "kin_static": {"joint_types": list(getattr(chain, "joint_types", ())),
+                           "joint_names": list(getattr(chain, "joint_names", ()))},
+            "ee_rot": np.asarray(self.kin.ee_rot).tolist() if self.orientation else None,
             "robot": None if self.robot is None else {"name": self.robot.name, "ee": self.robot.ee_name,
                                                       "joint_names": list(self.robot.joint_names)},
             "info": self.info,
@@ -378,11 +446,14 @@ class HybridPolicy:
         c = header["config"]
         config = hybrid.HybridConfig(num_components=c["num_components"], em=EMConfig(**c["em"]),
                                      ik_feedback=c["ik_feedback"], cost_feedback=c["cost_feedback"],
-                                     exact_endpoint=c["exact_endpoint"], goal_tolerance=c.get("goal_tolerance", 1e-3))
+                                     exact_endpoint=c["exact_endpoint"], goal_tolerance=c.get("goal_tolerance", 1e-3),
+                                     goal_angle_tolerance_deg=c.get("goal_angle_tolerance_deg", 0.5))
         sh = header["shapes"]
         template_model = _model_template(sh, config)
         model = _unflatten(template_model, arrays, "model", path)
-        params = _unflatten(hybrid.make_hybrid_params(), arrays, "params", path)
+        with_weight = "params.orientation_weight" in arrays
+        params = _unflatten(hybrid.make_hybrid_params(orientation_weight=1.0 if with_weight else None), arrays, "params",
+                            path)
         kinematics = header["kinematics"]
         if robot is not None:
             if header["robot"] and list(robot.joint_names) != header["robot"]["joint_names"]:
@@ -398,6 +469,11 @@ class HybridPolicy:
                                   joint_types=tuple(st["joint_types"]), joint_names=tuple(st["joint_names"]))
         else:
             raise InvalidInputError("robot", f"the {kinematics!r} backend needs the robot: load(path, robot=...)")
+        if sh.get("orientation"):
+            from jaxhybrid.pose_kinematics import PoseKinematics
+
+            kin = PoseKinematics(kin, np.asarray(header["ee_rot"], float)) if robot is None else \
+                _pose_kinematics(robot, kin)
         ns = header["nullspace"]
         nspace = make_nullspace(ns["kind"], sh["num_dofs"], num_basis=ns["num_basis"], gain=ns["gain"],
                                 q_preferred=ns["q_preferred"])
@@ -406,18 +482,28 @@ class HybridPolicy:
                    info=header["info"], nullspace_spec=ns)
 
 
+def _pose_kinematics(robot, chain):
+    """The full-pose kinematics (hand orientation + 6-row Jacobian) on top of a chain backend."""
+    from jaxhybrid.pose_kinematics import pose_kinematics
+
+    return pose_kinematics(robot, chain)
+
+
 def _model_template(shapes: dict, config: hybrid.HybridConfig):
     """The pytree structure of a HybridModel of the saved shapes (no computation: eval_shape)."""
     from jaxhybrid.dmp import make_dmp_params
 
     m, n, d = shapes["num_demos"], shapes["num_steps"], shapes["num_dofs"]
+    pose = bool(shapes.get("orientation", False))
     dtype = jnp.result_type(float)
-    p_cart, p_joint = make_dmp_params(3, tau=1.0, dt=0.01), make_dmp_params(d, tau=1.0, dt=0.01)
+    p_cart, p_joint = make_dmp_params(6 if pose else 3, tau=1.0, dt=0.01), make_dmp_params(d, tau=1.0, dt=0.01)
     spec = lambda *s: jax.ShapeDtypeStruct(s, dtype)  # noqa: E731
+    extra = (spec(m, n, 4), spec(4)) if pose else (None, None)
     return jax.eval_shape(
-        lambda pc, pj, c, j, q, x, lo, hi, fl: hybrid.fit_model_arrays(
-            pc, pj, c, j, q, x, lo, hi, fl, num_components=config.num_components, em_config=config.em)[0],
-        p_cart, p_joint, spec(m, n, 3), spec(m, n, d), spec(d), spec(3), spec(d), spec(d), spec())
+        lambda pc, pj, c, j, q, x, lo, hi, fl, qu, q0: hybrid.fit_model_arrays(
+            pc, pj, c, j, q, x, lo, hi, fl, num_components=config.num_components, em_config=config.em,
+            quats=qu, quat_start=q0)[0],
+        p_cart, p_joint, spec(m, n, 3), spec(m, n, d), spec(d), spec(3), spec(d), spec(d), spec(), *extra)
 
 
 def _unflatten(template, arrays: dict, prefix: str, path):

@@ -46,7 +46,6 @@ import numpy as np
 from jaxhybrid import costs as _costs
 from jaxhybrid import hybrid
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.ik import ik_pass
 from jaxhybrid.methods import AdaptResult, joint_reference, register_method
 from jaxhybrid.nullspace import RBFVelocity
 from jaxhybrid.search import effective_sample_size, reward_weights
@@ -166,8 +165,7 @@ class _Pass(NamedTuple):
 
 
 def _executed_pass(ctx, model, problem, ns, theta, s: ResidualSettings, q_prior) -> _Pass:
-    ik = ik_pass(ctx.kin, problem.q_start, problem.path, theta, ns, hybrid.nullspace_inputs(model, ns),
-                 model.joint.params.dt, ctx.params.ik, feedback=ctx.config.ik_feedback, store_trajectory=True)
+    ik = hybrid.task_ik_pass(ctx.kin, model, problem, theta, ns, ctx.params, ctx.config, store_trajectory=True)
     q = ik.q
     if s.reference == "endpoint":
         q_ref = hybrid._towards(model.joint_affine, problem.q_start, q[-1], ctx.config.exact_endpoint)
@@ -229,15 +227,15 @@ def run_residual(ctx, model, problem, key, s: ResidualSettings) -> tuple[AdaptRe
     else:
         theta, final, trace, ess = theta0, first, j0[None], jnp.zeros((1,), dtype)
     q = final.q
-    ee = jax.vmap(ctx.kin.fk)(q)
+    hand = hybrid.hand_scores(ctx.kin, problem, q, ctx.config)
     viol = jnp.max(jnp.maximum(jnp.maximum(model.lower[None] - q, q - model.upper[None]), 0.0))
     parts = final.parts
     cost = _costs.CostParts(total=total(final), mismatch=parts[0], limits=parts[1], smoothness=parts[2])
-    res = AdaptResult(q=q, ee=ee, path=problem.path, ik_q=q, theta=theta,
-                      goal_error=jnp.linalg.norm(ee[-1] - problem.goal),
-                      path_rms=jnp.sqrt(jnp.mean(jnp.sum((ee - problem.path) ** 2, axis=-1))),
-                      limit_violation=viol, num_beyond_limits=final.beyond, cost=cost, initial_cost=j0,
-                      trace=trace, min_sigma=final.min_sigma)
+    res = AdaptResult(q=q, ee=hand.ee, path=problem.path, ik_q=q, theta=theta, goal_error=hand.goal_error,
+                      path_rms=hand.cartesian_rms, limit_violation=viol, num_beyond_limits=final.beyond, cost=cost,
+                      initial_cost=j0, trace=trace, min_sigma=final.min_sigma, reached=hand.reached,
+                      ee_quat=hand.ee_quat, goal_angle_error=hand.angle_error, path_angle_rms=hand.path_angle_rms,
+                      goal_quat=problem.goal_quat)
     return res, ess
 
 
