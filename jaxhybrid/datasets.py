@@ -17,16 +17,25 @@ As YAML (a ``demos`` configuration preset), :data:`SAWYER_POURING_SOURCE` reads:
     path: pkg://jaxhybrid.data.sawyer_pouring/sawyer_pouring.hdf5
     format: hdf5
     group: participants            # or deprecated_scenarios
-    keys: {time: t, joints: q}
+    keys: {time: t, joints: q, quats: ee_quat_xyzw}
+    quat_order: xyzw               # the file's quaternions are ROS x, y, z, w; stored as wxyz
+    flag_keys: {upright: "constraints[0]", over_target: "constraints[1]", planar_z: "constraints[2]"}
     cartesian: fk                  # with the robot of sawyer_robot() (URDF, body right_hand)
     num_steps: 200
     time_normalisation: auto       # on: the durations differ x2.5
 
+The orientations ``quats`` are the RECORDED ``right_hand`` orientations (TF, base frame), read
+in x, y, z, w order and stored as w, x, y, z; they lie 0.34 degrees (mean) from the FK of the
+recorded joints (:func:`jaxhybrid.demos.fk_orientations` gives those). The flags are the
+demonstrator's per-sample constraint buttons: ``upright`` (the held object upright within 15
+degrees of a reference orientation), ``over_target`` (within 0.075 m above the cup) and
+``planar_z``.
+
 Examples:
     >>> from jaxhybrid import datasets
     >>> demos = datasets.sawyer_pouring(num_steps=50)
-    >>> demos.joints.shape, demos.names[:2]
-    ((15, 50, 7), ('p1_d0', 'p1_d1'))
+    >>> demos.joints.shape, demos.names[:2], demos.quats.shape, demos.flags["upright"].dtype
+    ((15, 50, 7), ('p1_d0', 'p1_d1'), (15, 50, 4), dtype('bool'))
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ __all__ = [
     "SAWYER_URDF",
     "SAWYER_EE",
     "SAWYER_SPLITS",
+    "SAWYER_FLAGS",
     "SAWYER_POURING_SOURCE",
     "sawyer_pouring_source",
     "sawyer_pouring",
@@ -61,6 +71,8 @@ SAWYER_URDF = f"pkg://{SAWYER_PACKAGE}/sawyer_kinematic.urdf"
 """``pkg://`` address of the shipped robot model."""
 SAWYER_EE = "right_hand"
 SAWYER_SPLITS = ("participants", "deprecated_scenarios")
+SAWYER_FLAGS = {"upright": "constraints[0]", "over_target": "constraints[1]", "planar_z": "constraints[2]"}
+"""Flag name -> key of the per-sample constraint flags in the shipped file."""
 
 
 def sawyer_file(name: str = "sawyer_pouring.hdf5") -> Path:
@@ -76,7 +88,9 @@ def sawyer_pouring_source(split: str = "participants", num_steps: int | None = 2
 
     Time stamps ``t``, joints ``q``, Cartesian = FK through :func:`sawyer_robot` (the recorded
     ``ee_pos`` is left as a check), time normalisation on (durations differ by x2.5), onto the
-    mean recorded duration, resampled to ``num_steps``.
+    mean recorded duration, resampled to ``num_steps``. Orientations: the recorded
+    ``ee_quat_xyzw`` (``quat_order="xyzw"``, stored wxyz, slerp-resampled); flags
+    :data:`SAWYER_FLAGS` (boolean, nearest sample).
     """
     if split not in SAWYER_SPLITS:
         raise InvalidInputError("split", f"must be one of {', '.join(SAWYER_SPLITS)}, got {split!r}")
@@ -84,7 +98,9 @@ def sawyer_pouring_source(split: str = "participants", num_steps: int | None = 2
         path=SAWYER_HDF5,
         format="hdf5",
         group=split,
-        keys={"time": "t", "joints": "q"},
+        keys={"time": "t", "joints": "q", "quats": "ee_quat_xyzw"},
+        quat_order="xyzw",
+        flag_keys=dict(SAWYER_FLAGS),
         cartesian="fk",
         num_steps=num_steps,
         time_normalisation="auto",

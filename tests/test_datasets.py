@@ -142,3 +142,39 @@ def test_shipped_files_are_declared_and_match_the_shared_copy(shared_data):
     sums = dict(reversed(line.split()) for line in (shared_data / "sawyer-pouring-kinesthetic" / "SHA256SUMS").read_text().splitlines())
     for name in names:
         assert hashlib.sha256((folder / name).read_bytes()).hexdigest() == sums[f"./{name}"], name
+
+
+def test_orientations_and_upright_flag_of_the_participants(demos):
+    """Recorded ee_quat_xyzw read as xyzw, stored wxyz, slerp-resampled (SciPy Slerp on the file's
+    own samples), and the constraint flags as booleans (nearest sample)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    assert demos.quats.shape == (15, 200, 4) and set(demos.flags) == {"upright", "over_target", "planar_z"}
+    np.testing.assert_allclose(np.linalg.norm(demos.quats, axis=-1), 1.0, atol=1e-12)
+    with h5py.File(datasets.sawyer_file(), "r") as f:
+        for i in (0, 7, 14):
+            g = f["participants"][PARTICIPANTS[i]]
+            t, xyzw, flag = g["t"][()] - g["t"][0], g["ee_quat_xyzw"][()], g["constraints"][:, 0]
+            u = t / t[-1]
+            want = Slerp(u, Rotation.from_quat(xyzw))(np.linspace(0.0, 1.0, 200))
+            got = Rotation.from_quat(np.roll(demos.quats[i], -1, axis=-1))
+            assert np.rad2deg((got * want.inv()).magnitude()).max() < 1e-6
+            nearest = np.abs(np.linspace(0.0, 1.0, 200)[:, None] - u[None]).argmin(1)
+            np.testing.assert_array_equal(demos.flags["upright"][i], flag[nearest])
+    assert demos.flags["upright"].dtype == bool and 0.6 < demos.flags["upright"].mean(1).min()
+
+
+def test_upright_cone_of_the_participants(demos):
+    """The bar for full-pose methods (docs/orientation.md, Data): hand z within 15 degrees of the
+    chordal mean of the first samples."""
+    import jax.numpy as jnp
+
+    from jaxhybrid import orientation_scores as osc
+
+    ref = np.asarray(osc.reference_from_first_samples(jnp.asarray(demos.quats)))
+    np.testing.assert_allclose(ref, [0.0072, -0.7329, -0.0026, -0.6803], atol=2e-4)
+    frac = [float(osc.axis_cone_fraction(jnp.asarray(q), jnp.asarray(ref))) for q in demos.quats]
+    flagged = [float(osc.axis_cone_fraction(jnp.asarray(q), jnp.asarray(ref), mask=jnp.asarray(m)))
+               for q, m in zip(demos.quats, demos.flags["upright"])]
+    assert 0.70 < np.median(frac) < 0.80 and 0.95 < np.median(flagged) <= 1.0
+    assert min(frac) < 0.3  # persons 2 and 5 tilt the hand more: the score separates demos
