@@ -6,7 +6,8 @@ readers here. Everything is eager host-side NumPy (float64).
 
 Key specifications
 ------------------
-A *key* names where one field (``time``, ``joints``, ``cartesian``) is stored:
+A *key* names where one field (``time``, ``joints``, ``cartesian``, ``quats``, or a flag of
+``flag_keys``) is stored:
 
 * HDF5 and npz: a dataset / array name, relative to the demo's group (HDF5 paths such as
   ``"obs/joint_pos"`` are allowed), optionally followed by a column selection in brackets that
