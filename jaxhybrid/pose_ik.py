@@ -48,7 +48,8 @@ import numpy as np
 from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError, JaxHybridWarning
 from jaxhybrid.ik import ZERO_ROW_TOL
-from jaxhybrid.pose_kinematics import PoseKinematics, fk_pose_jacobian_lists
+from jaxhybrid.pose_kinematics import (PoseKinematics, fk_pose_jacobian_lists, pose_frames_lists,
+                                      pose_jacobian_from_frames)
 from jaxhybrid.quaternion import check_quaternion, matrix_entries_to_quat, quat_log_entries, quat_multiply_entries
 
 _TINY = 1e-30
@@ -271,18 +272,39 @@ def _check_dofs_traced(pkin: PoseKinematics):
                                        f"this robot has {pkin.num_dofs}; use the position-only jaxhybrid.ik.ik_pass")
 
 
+def _split_constants(tree):
+    """``(arrays, rebuild)``: the array leaves of a nested structure whose other leaves are Python
+    floats (trace-time constants), and the function that puts given arrays back among the constants."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    is_array = [not isinstance(x, float) for x in leaves]
+    arrays = [x for x, a in zip(leaves, is_array) if a]
+
+    def rebuild(new_arrays):
+        it = iter(new_arrays)
+        return treedef.unflatten([next(it) if a else x for x, a in zip(leaves, is_array)])
+
+    return arrays, rebuild
+
+
 def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, config, batch_shape, dtype,
                store_trajectory):
     """The scan shared by the single and the batched pass; entries have shape ``batch_shape``.
+
+    The chain's frames (:func:`~jaxhybrid.pose_kinematics.pose_frames_lists`) at the current joints
+    travel in the scan carry: each step computes them once, for the next step. Computed inside the
+    step instead, XLA:CPU fused the cheap chain arithmetic into every one of their ~150 consumers
+    (the Gram entries, the Cholesky pivots, the residual), which doubled the step's arithmetic (measured
+    on the Sawyer: 46k fused operations per step against 19k this way).
 
     ``path_t``: (N, 3[, H]) and ``quats_t``: (N, 4[, H]) with the batch (if any) on the last axis.
     """
     full = lambda x: jnp.full(batch_shape, x, dtype) if isinstance(x, float) else jnp.broadcast_to(x, batch_shape)  # noqa: E731
     weight = params.orientation_weight.astype(dtype)
 
-    def pose(qs):
-        pos, rot, jac = fk_pose_jacobian_lists(pkin, qs)
-        return [full(x) for x in pos], [[full(x) for x in row] for row in rot], [[full(x) for x in row] for row in jac]
+    def pose(frames):
+        jac = pose_jacobian_from_frames(pkin, frames)
+        return ([full(x) for x in frames.pos], [[full(x) for x in row] for row in frames.rot],
+                [[full(x) for x in row] for row in jac])
 
     def sin2_half_angle(target_q, cur_q):  # |vec(target * conj(cur))|^2 = sin^2(angle / 2)
         conj = [cur_q[0], -cur_q[1], -cur_q[2], -cur_q[3]]
@@ -290,9 +312,9 @@ def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, confi
         return d[1] * d[1] + d[2] * d[2] + d[3] * d[3]
 
     def step(carry, xs):
-        qs, u, min_sigma, max_err2, max_sin2, max_viol, max_lam2 = carry
+        qs, frames, u, min_sigma, max_err2, max_sin2, max_viol, max_lam2 = carry
         target, prev_target, target_q, prev_target_q, s = xs
-        pos, rot, jac = pose(qs)
+        pos, rot, jac = pose(rebuild(frames))
         cur_q = _hand_quat(rot)
         err2 = _lsum([(pos[k] - prev_target[k]) ** 2 for k in range(3)])
         sin2 = sin2_half_angle([prev_target_q[k] for k in range(4)], cur_q)
@@ -308,16 +330,18 @@ def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, confi
         v = velocity_fn(s, qs)
         dq, sigma, lam2, u = pose_dls_step(rows, r, v, dt, params, u, config.num_power_iter)
         q_new = [a + b for a, b in zip(qs, dq)]
-        carry = (q_new, u, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2), jnp.maximum(max_sin2, sin2),
+        carry = (q_new, _split_constants(pose_frames_lists(pkin, q_new))[0], u, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2), jnp.maximum(max_sin2, sin2),
                  jnp.maximum(max_viol, _violation(pkin, q_new)), jnp.maximum(max_lam2, lam2))
         return carry, (q_new if store_trajectory else None)
 
     u0 = [jnp.full(batch_shape, 1.0 / np.sqrt(6.0), dtype) for _ in range(6)]
-    init = (qs0, u0, jnp.full(batch_shape, jnp.inf, dtype), jnp.zeros(batch_shape, dtype),
+    frames0, rebuild = _split_constants(pose_frames_lists(pkin, qs0))
+    init = (qs0, frames0, u0, jnp.full(batch_shape, jnp.inf, dtype), jnp.zeros(batch_shape, dtype),
             jnp.zeros(batch_shape, dtype), _violation(pkin, qs0), jnp.zeros(batch_shape, dtype))
     xs = (path_t[1:], path_t[:-1], quats_t[1:], quats_t[:-1], phase[1:])
-    (qs, _, min_sigma, max_err2, max_sin2, max_viol, max_lam2), hist = jax.lax.scan(step, init, xs)
-    pos, rot, _ = pose(qs)
+    (qs, frames, _, min_sigma, max_err2, max_sin2, max_viol, max_lam2), hist = jax.lax.scan(step, init, xs)
+    frames = rebuild(frames)
+    pos, rot = [full(x) for x in frames.pos], [[full(x) for x in row] for row in frames.rot]
     quat = _hand_quat(rot)
     sign = jnp.where(quat[0] < 0, -1.0, 1.0)
     quat = [x * sign for x in quat]

@@ -22,6 +22,7 @@ common batch shape like it.
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -88,6 +89,56 @@ class PoseKinematics:
 jax.tree_util.register_dataclass(PoseKinematics)
 
 
+class PoseFrames(NamedTuple):
+    """What the pose and the 6-row Jacobian are made from, on per-joint entries (no Jacobian yet).
+
+    Attributes:
+        axes: D lists of 3 entries, each joint's world axis.
+        anchors: D lists of 3 entries, each joint's world anchor.
+        pos: 3 entries, the end-effector position.
+        rot: 3x3 nested entries, the end-effector rotation (world frame).
+    """
+
+    axes: list
+    anchors: list
+    pos: list
+    rot: list
+
+
+def pose_frames_lists(pkin: PoseKinematics, qs: list) -> PoseFrames:
+    """The chain walk and the end-effector pose on per-joint entries (first half of the kernel).
+
+    A loop that carries these entries from step to step (instead of recomputing them in every
+    consumer) evaluates the chain once per step; :func:`pose_jacobian_from_frames` assembles the
+    rows from them.
+    """
+    kin = pkin.chain
+    ee_c, ee_r = _values(kin.ee_local), _values(pkin.ee_rot)
+    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)  # the walk of kinematics.fk_jacobian_lists
+    p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
+    r_ee = [[_add(*[_mul(rot_m[r][k], ee_r[k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
+    return PoseFrames(axes=axes, anchors=anchors, pos=p_ee, rot=r_ee)
+
+
+def pose_jacobian_from_frames(pkin: PoseKinematics, frames: PoseFrames) -> list:
+    """The 6 rows of D entries of the geometric Jacobian from :func:`pose_frames_lists`' entries."""
+    kin = pkin.chain
+    p_ee = frames.pos
+    jac = [[None] * kin.num_dofs for _ in range(6)]
+    for i, kind in enumerate(kin.joint_types):
+        z = frames.axes[i]
+        if kind == "hinge":
+            d = [_sub(p_ee[r], frames.anchors[i][r]) for r in range(3)]
+            col = [_sub(_mul(z[1], d[2]), _mul(z[2], d[1])),
+                   _sub(_mul(z[2], d[0]), _mul(z[0], d[2])),
+                   _sub(_mul(z[0], d[1]), _mul(z[1], d[0]))] + list(z)
+        else:
+            col = list(z) + [0.0, 0.0, 0.0]
+        for r in range(6):
+            jac[r][i] = col[r]
+    return jac
+
+
 def fk_pose_jacobian_lists(pkin: PoseKinematics, qs: list) -> tuple[list, list, list]:
     """Pose and 6-row Jacobian on per-joint entries (the kernel of every batch layout).
 
@@ -99,24 +150,8 @@ def fk_pose_jacobian_lists(pkin: PoseKinematics, qs: list) -> tuple[list, list, 
         ``(pos, rot, jac)``: 3 entries, 3x3 nested entries, 6 rows of D entries (arrays of the batch
         shape, or Python floats for constant entries).
     """
-    kin = pkin.chain
-    ee_c, ee_r = _values(kin.ee_local), _values(pkin.ee_rot)
-    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)  # the walk of kinematics.fk_jacobian_lists
-    p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
-    r_ee = [[_add(*[_mul(rot_m[r][k], ee_r[k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
-    jac = [[None] * kin.num_dofs for _ in range(6)]
-    for i, kind in enumerate(kin.joint_types):
-        z = axes[i]
-        if kind == "hinge":
-            d = [_sub(p_ee[r], anchors[i][r]) for r in range(3)]
-            col = [_sub(_mul(z[1], d[2]), _mul(z[2], d[1])),
-                   _sub(_mul(z[2], d[0]), _mul(z[0], d[2])),
-                   _sub(_mul(z[0], d[1]), _mul(z[1], d[0]))] + list(z)
-        else:
-            col = list(z) + [0.0, 0.0, 0.0]
-        for r in range(6):
-            jac[r][i] = col[r]
-    return p_ee, r_ee, jac
+    frames = pose_frames_lists(pkin, qs)
+    return frames.pos, frames.rot, pose_jacobian_from_frames(pkin, frames)
 
 
 # ---------------------------------------------------------------- host side
