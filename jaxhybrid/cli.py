@@ -99,6 +99,11 @@ def make_demos(cfg: dict, robot):
                                                   "give demos=files (or another demo preset) for this robot")
         task = cfg["task"]
         teacher = coman_teacher(robot, task["name"], duration=float(task["tau"] or 7.0), num_steps=int(task["num_steps"]))
+        if task.get("orientation", False):  # the same arrays, plus the hand orientation of every sample (FK)
+            from jaxhybrid.paper.teacher import teacher_demos
+
+            return teacher_demos(robot, teacher, task["demo_goal"], int(task["num_demos"]), spread=float(task["spread"]),
+                                 seed=int(task["demo_seed"]))[0]
         t, x, q, _ = teacher.demonstrations(task["demo_goal"], int(task["num_demos"]), spread=float(task["spread"]),
                                             seed=int(task["demo_seed"]))
         demos = make_demonstrations(list(t), list(x), list(q))
@@ -114,7 +119,7 @@ def make_demos(cfg: dict, robot):
         path=path, format=dc["format"], group=dc["group"], include=tuple(dc["include"] or ()), keys=dict(dc["keys"] or {}),
         joint_columns=dict(dc["joint_columns"] or {}), cartesian=dc["cartesian"], dt=dc["dt"],
         num_steps=dc["num_steps"], time_normalisation=_tn(dc["time_normalisation"]), duration=dc["common_duration"],
-        data_root=dc.get("data_root") or "")
+        data_root=dc.get("data_root") or "", quat_order=dc.get("quat_order"), flag_keys=dict(dc.get("flag_keys") or {}))
     return load_demos(source, robot)
 
 
@@ -131,11 +136,14 @@ def make_policy(cfg: dict, robot, demos):
     from jaxhybrid.methods import MethodSettings
     from jaxhybrid.policy import HybridPolicy
 
-    c, opt = cfg["cost"], cfg["optimizer"]
-    params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
+    c, opt, task = cfg["cost"], cfg["optimizer"], cfg["task"]
+    orientation = bool(task.get("orientation", False))
+    params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]),
+                                       orientation_weight=float(task.get("orientation_weight", 0.5)) if orientation else None)
     hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(max_iter=300, tol=1e-3),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
-                                  exact_endpoint=bool(c["exact_endpoint"]))
+                                  exact_endpoint=bool(c["exact_endpoint"]),
+                                  goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)))
     settings = MethodSettings(num_updates=int(opt["num_updates"]), num_rollouts=int(opt["num_rollouts"]),
                               c=float(opt["c"]), sigma_eps=float(opt["sigma_eps"]), weighting=str(opt["weighting"]),
                               prior=cfg["prior"]["kind"], prior_gain=float(cfg["prior"]["gain"]),
@@ -147,7 +155,28 @@ def make_policy(cfg: dict, robot, demos):
     ns = cfg["nullspace"]
     return HybridPolicy.fit(demos, robot, tau=cfg["task"]["tau"], q_start=start, nullspace=ns["kind"],
                             num_basis=int(ns["num_basis"]), attractor_gain=float(ns["gain"]),
-                            kinematics=cfg["kinematics"], params=params, config=hconfig, settings=settings)
+                            kinematics=cfg["kinematics"], params=params, config=hconfig, settings=settings,
+                            orientation=orientation)
+
+
+def goal_quats(cfg: dict, num_goals: int):
+    """(B, 4) wxyz goal orientations of ``task.goal_quats`` (in ``task.goal_quat_order``), or None."""
+    task = cfg["task"]
+    gq = task.get("goal_quats")
+    if gq is None:
+        return None
+    if not task.get("orientation", False):
+        raise InvalidInputError("task.goal_quats", "given, but task.orientation is false (set task.orientation=true)")
+    from jaxhybrid.quaternion import check_quaternion
+
+    from jaxhybrid.quaternion import check_order
+
+    order = check_order("task.goal_quat_order", task.get("goal_quat_order"))
+    q = check_quaternion("task.goal_quats", np.asarray(gq, float).reshape(-1, 4), order)
+    if q.shape[0] not in (1, num_goals):
+        raise InvalidInputError("task.goal_quats", f"give one orientation for all goals or one per goal ({num_goals}), "
+                                                   f"got {q.shape[0]}")
+    return np.broadcast_to(q, (num_goals, 4))
 
 
 # ------------------------------------------------------------------ the commands (hydra-free cores)
@@ -157,7 +186,8 @@ def run_command(cfg: dict, out_dir, progress=print) -> dict:
     """``jaxhybrid run``: the paper's experiment for COMAN + teacher, else adapt a fitted policy to every goal."""
     from jaxhybrid.paper import experiment
 
-    if cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher":
+    if cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher" \
+            and not cfg["task"].get("orientation", False):
         return experiment.run_experiment({k: cfg[k] for k in experiment.PAPER_KEYS}, out_dir, progress=progress)
     return adapt_goals(cfg, out_dir, progress)
 
@@ -182,10 +212,11 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     policy = make_policy(cfg, robot, demos)
     progress(f"[fit] {robot.name}: {demos.joints.shape[0]} demos x {demos.joints.shape[1]} samples, "
              f"tau {policy.info['tau']:.2f} s, start from {policy.info['q_start_source']}")
+    gqs = goal_quats(cfg, len(goals))
     metrics = {"settings": cfg, "versions": versions(), "policy": policy.info, "goals": goals.tolist(), "methods": {}}
     for name in cfg["methods"]:
         t0 = time.perf_counter()
-        res = policy.adapt(goals, jax.random.key(int(cfg["seed"])), method=name)
+        res = policy.adapt(goals, jax.random.key(int(cfg["seed"])), method=name, goal_quat=gqs)
         wall = time.perf_counter() - t0
         metrics["methods"][name] = {
             "goal_error_mm": (res.goal_error * 1e3).tolist(), "path_rms_mm": (res.path_rms * 1e3).tolist(),
@@ -194,7 +225,14 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
             "joint_rms_to_demo_mean_deg": np.degrees(np.sqrt(np.mean((res.q - np.asarray(policy.model.q_demo_mean)) ** 2,
                                                                       axis=(-2, -1)))).tolist(),
             "wall_s_with_compile": wall}
-        progress(f"[{name}] goal error {np.round(res.goal_error * 1e3, 3).tolist()} mm  ({wall:.1f} s)")
+        angle = ""
+        if res.goal_angle_error is not None:
+            metrics["methods"][name].update({
+                "goal_angle_error_deg": np.degrees(res.goal_angle_error).tolist(),
+                "path_angle_rms_deg": np.degrees(res.path_angle_rms).tolist(),
+                "goal_quat_wxyz": np.asarray(res.goal_quat).tolist()})
+            angle = f", {np.round(np.degrees(res.goal_angle_error), 3).tolist()} deg"
+        progress(f"[{name}] goal error {np.round(res.goal_error * 1e3, 3).tolist()} mm{angle}  ({wall:.1f} s)")
     policy.save(out / "policy.npz")
     import json
 

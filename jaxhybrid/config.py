@@ -46,6 +46,8 @@ class DemosConfig:
     time_normalisation: str = "auto"
     common_duration: Optional[float] = None
     data_root: str = ""
+    quat_order: Optional[str] = None  # component order of keys.quats in the file: wxyz | xyzw (required with it)
+    flag_keys: Dict[str, str] = field(default_factory=dict)  # per-sample flags to load, name -> key
 
 
 @dataclass
@@ -59,6 +61,12 @@ class TaskConfig:
     spread: float = 0.04
     num_demos: int = 4
     demo_seed: int = 0
+    # full-pose tasks (position + hand orientation; jaxhybrid.qdmp, jaxhybrid.pose_ik)
+    orientation: bool = False
+    orientation_weight: float = 0.5  # m/rad, weight of the orientation rows of the 6-D IK
+    goal_quats: Optional[List[List[float]]] = None  # one per goal (or one for all); null: the demos' mean final one
+    goal_quat_order: Optional[str] = None  # wxyz | xyzw: required with goal_quats (never guessed)
+    goal_angle_tolerance_deg: float = 0.5  # a goal counts as reached within this angle (and cost.goal_tolerance)
 
 
 @dataclass
@@ -117,6 +125,10 @@ class PriorConfig:
 class EvaluateConfig:
     methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "joint_prior", "joint_dmp0"])
     num_seeds: int = 5
+    # full-pose tasks: fraction of samples whose hand axis ``cone_axis`` (0 x, 1 y, 2 z) lies within
+    # ``cone_deg`` of the reference orientation's (the mean of the demos' first samples); null: not scored
+    cone_deg: Optional[float] = None
+    cone_axis: int = 2
 
 
 @dataclass
