@@ -143,7 +143,8 @@ def make_policy(cfg: dict, robot, demos):
     hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(max_iter=300, tol=1e-3),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
                                   exact_endpoint=bool(c["exact_endpoint"]),
-                                  goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)))
+                                  goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)),
+                                  orientation_chart=str(task.get("orientation_chart", "start")))
     settings = MethodSettings(num_updates=int(opt["num_updates"]), num_rollouts=int(opt["num_rollouts"]),
                               c=float(opt["c"]), sigma_eps=float(opt["sigma_eps"]), weighting=str(opt["weighting"]),
                               prior=cfg["prior"]["kind"], prior_gain=float(cfg["prior"]["gain"]),
@@ -269,6 +270,7 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
 
         res = progress_.call(evaluate.leave_one_out, policy, demos, methods=methods,
                              num_seeds=int(cfg["evaluate"]["num_seeds"]), seed=int(cfg["seed"]), progress=say,
+                             cone_deg=cfg["evaluate"].get("cone_deg"), cone_axis=int(cfg["evaluate"].get("cone_axis", 2)),
                              label=f"leave-one-out over {demos.joints.shape[0]} folds")
     res["total_wall_s"] = time.perf_counter() - t0
     res["config"] = cfg

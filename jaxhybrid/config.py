@@ -67,6 +67,7 @@ class TaskConfig:
     goal_quats: Optional[List[List[float]]] = None  # one per goal (or one for all); null: the demos' mean final one
     goal_quat_order: Optional[str] = None  # wxyz | xyzw: required with goal_quats (never guessed)
     goal_angle_tolerance_deg: float = 0.5  # a goal counts as reached within this angle (and cost.goal_tolerance)
+    orientation_chart: str = "start"  # orientation DMP coordinates: start (one chart at the demos' start) | goal
 
 
 @dataclass

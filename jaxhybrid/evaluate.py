@@ -21,6 +21,16 @@ References without a goal input, scored the same way: ``mean_of_demos`` (the mea
 of the other demos) and ``joint_pdmp`` (the joint probabilistic DMP rolled out alone from the
 held-out start towards the others' mean final posture; it ignores the Cartesian goal).
 
+Full-pose policies (``orientation=True``) are scored on the orientation too, against the held-out
+demo's recorded hand orientations (the goal orientation is the held-out demo's last one):
+
+* ``E_angle_deg`` -- angle between the executed final hand orientation and the goal's (degrees);
+* ``path_angle_rms_deg`` -- RMS angle between the executed and the held-out demo's orientations;
+* ``cone_fraction`` (with ``cone_deg``) -- fraction of samples whose hand axis ``cone_axis`` lies
+  within ``cone_deg`` of the reference orientation's, the reference being the mean of the
+  demonstrations' first orientations (:func:`jaxhybrid.orientation_scores.reference_from_first_samples`);
+  the held-out demonstrations' own fraction is reported beside it (``demos_cone_fraction``).
+
 The summary holds medians of every score, the win rate on E_q of every ordered pair of methods
 (fraction of folds where the first is strictly lower, seeds averaged per fold) and the paired
 Wilcoxon signed-rank p-value (scipy).
@@ -45,32 +55,69 @@ from jaxhybrid.errors import InvalidInputError
 REFERENCES = ("mean_of_demos", "joint_pdmp")
 SCORES = ("E_q_deg", "E_q_norm_rad", "E_g_mm", "final_posture_deg", "path_rms_mm", "samples_beyond_limits",
           "cost_ratio")
+POSE_SCORES = ("E_angle_deg", "path_angle_rms_deg", "cone_fraction")
 
 
-def fold_arrays(demos):
-    """Training sets of the M folds: (M, M-1, N, 3) Cartesian and (M, M-1, N, D) joint arrays."""
+def fold_arrays(demos, quats: bool = False):
+    """Training sets of the M folds: (M, M-1, N, 3) Cartesian and (M, M-1, N, D) joint arrays
+    (and, with ``quats``, the (M, M-1, N, 4) orientations)."""
     m = demos.cartesian.shape[0]
     idx = np.array([[j for j in range(m) if j != k] for k in range(m)])
-    return np.asarray(demos.cartesian)[idx], np.asarray(demos.joints)[idx]
+    out = (np.asarray(demos.cartesian)[idx], np.asarray(demos.joints)[idx])
+    return out + (np.asarray(demos.quats)[idx],) if quats else out
+
+
+def _pose_quats(policy, demos) -> np.ndarray:
+    """The validated, sign-continuous (M, N, 4) wxyz orientations of a full-pose evaluation."""
+    return hybrid.check_demo_quats(demos, policy.kin)
 
 
 def fit_folds(policy, demos):
     """All M leave-one-out models in one compiled call (leading axis M), with the EM diagnostics."""
-    cart, joints = fold_arrays(demos)
+    pose = policy.orientation
     dtype = policy.model.q_start.dtype
     p_cart, p_joint = policy.model.cart.params, policy.model.joint.params
     starts = jnp.asarray(np.asarray(demos.joints)[:, 0], dtype)
-    x_starts = jax.vmap(policy.kin.fk)(starts)
     lower, upper = policy.model.lower, policy.model.upper
+    kw = dict(num_components=policy.config.num_components, em_config=policy.config.em)
+    if pose:
+        kw["orientation_chart"] = policy.config.orientation_chart
+    if not pose:
+        cart, joints = fold_arrays(demos)
+        x_starts = jax.vmap(policy.kin.fk)(starts)
+        fit = jax.jit(jax.vmap(
+            lambda c, j, q, x: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper, policy.params.d_floor,
+                                                       **kw)))
+        return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
+    cart, joints, quats = fold_arrays(demos._replace(quats=_pose_quats(policy, demos)), quats=True)
+    x_starts, quat_starts = jax.vmap(policy.kin.fk_pose)(starts)
     fit = jax.jit(jax.vmap(
-        lambda c, j, q, x: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper, policy.params.d_floor,
-                                                   num_components=policy.config.num_components,
-                                                   em_config=policy.config.em)))
-    return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
+        lambda c, j, q, x, qu, q0: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper,
+                                                           policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
+    return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts, jnp.asarray(quats, dtype),
+               quat_starts)
 
 
 def _rms_deg(a, b):
     return np.degrees(np.sqrt(np.mean((a - b) ** 2, axis=(-2, -1))))
+
+
+def pose_score(ee_quat, held_quat, goal_quat, *, reference=None, cone_deg=None, cone_axis: int = 2) -> dict:
+    """Orientation scores of executed hand orientations ``ee_quat`` (..., N, 4) against the held-out
+    demo's (..., N, 4) and the goal orientation (..., 4) (all wxyz; module docstring)."""
+    from jaxhybrid import orientation_scores as osc
+
+    ee_quat, held_quat = jnp.asarray(ee_quat), jnp.asarray(held_quat)
+    goal_quat = jnp.broadcast_to(jnp.asarray(goal_quat), ee_quat.shape[:-2] + (4,))
+    flat = lambda a, k: a.reshape((-1,) + a.shape[a.ndim - k:])  # noqa: E731
+    lead = ee_quat.shape[:-2]
+    held_quat = jnp.broadcast_to(held_quat, ee_quat.shape)
+    out = {"E_angle_deg": np.asarray(jax.vmap(osc.goal_angle_error_deg)(flat(ee_quat, 2)[:, -1], flat(goal_quat, 1))),
+           "path_angle_rms_deg": np.asarray(jax.vmap(osc.path_angle_rms_deg)(flat(ee_quat, 2), flat(held_quat, 2)))}
+    if cone_deg is not None:
+        out["cone_fraction"] = np.asarray(jax.vmap(lambda a: osc.axis_cone_fraction(a, reference, cone_axis, cone_deg))(
+            flat(ee_quat, 2)))
+    return {k: v.reshape(lead).astype(float) for k, v in out.items()}
 
 
 def score(q, ee, held_q, held_x, goal, lower, upper):
@@ -87,7 +134,8 @@ def score(q, ee, held_q, held_x, goal, lower, upper):
 
 
 def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"), num_seeds: int = 5, seed: int = 0,
-                  settings: _methods.MethodSettings | None = None, progress=None) -> dict:
+                  settings: _methods.MethodSettings | None = None, progress=None, cone_deg: float | None = None,
+                  cone_axis: int = 2) -> dict:
     """Leave-one-demo-out evaluation of ``methods`` with the settings of ``policy``.
 
     Args:
@@ -99,6 +147,9 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
         seed: base PRNG seed; fold k, seed r uses ``fold_in(fold_in(key(seed), k), r)``.
         settings: method settings (default: the policy's).
         progress: optional callable receiving one line of text per stage.
+        cone_deg, cone_axis: full-pose policies: score the fraction of samples whose hand axis
+            ``cone_axis`` lies within ``cone_deg`` degrees of the reference orientation (the mean of
+            the demos' first orientations); ``None``: not scored.
 
     Returns:
         A JSON-ready dict: ``folds`` (per fold: name, goal, and per method the scores of every seed),
@@ -118,6 +169,20 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     held_q, held_x = np.asarray(demos.joints, float), np.asarray(demos.cartesian, float)
     goals, starts = held_x[:, -1], held_q[:, 0]
     lower, upper = np.asarray(policy.model.lower, float), np.asarray(policy.model.upper, float)
+    pose = policy.orientation
+    if cone_deg is not None:
+        if not pose:
+            raise InvalidInputError("cone_deg", "the cone score needs a full-pose policy (orientation=True)")
+        if isinstance(cone_deg, bool) or not isinstance(cone_deg, (int, float, np.floating)) or not 0 < cone_deg <= 180:
+            raise InvalidInputError("cone_deg", f"must be an angle in (0, 180] degrees, got {cone_deg!r}")
+        if cone_axis not in (0, 1, 2):
+            raise InvalidInputError("cone_axis", f"must be 0 (x), 1 (y) or 2 (z), got {cone_axis!r}")
+    held_quat = reference = None
+    if pose:
+        from jaxhybrid.orientation_scores import reference_from_first_samples
+
+        held_quat = _pose_quats(policy, demos)
+        reference = reference_from_first_samples(jnp.asarray(held_quat[:, 0]))
 
     t0 = time.perf_counter()
     models, (cart_info, joint_info) = fit_folds(policy, demos)
@@ -125,7 +190,11 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     fit_s = time.perf_counter() - t0
     say(f"[loo] fitted {m} folds in one call ({fit_s:.1f} s)")
     dtype = policy.model.q_start.dtype
-    problems = jax.vmap(lambda mdl, g: hybrid.make_problem(mdl, g, policy.config))(models, jnp.asarray(goals, dtype))
+    if pose:  # the goal orientation is the held-out demo's last one
+        problems = jax.vmap(lambda mdl, g, gq: hybrid.make_problem(mdl, g, policy.config, goal_quat=gq))(
+            models, jnp.asarray(goals, dtype), jnp.asarray(held_quat[:, -1], dtype))
+    else:
+        problems = jax.vmap(lambda mdl, g: hybrid.make_problem(mdl, g, policy.config))(models, jnp.asarray(goals, dtype))
     base = jax.random.key(seed)
     keys = jax.vmap(lambda k: jax.vmap(lambda r: jax.random.fold_in(jax.random.fold_in(base, k), r))(
         jnp.arange(num_seeds)))(jnp.arange(m))
@@ -146,15 +215,20 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
         sc = score(out.q, out.ee, held_q[:, None], held_x[:, None], goals[:, None], lower, upper)
         init = out.initial_cost
         sc["cost_ratio"] = np.where(np.abs(init) > 0, out.cost.total / np.where(init == 0, 1, init), 1.0)
+        if pose:
+            sc.update(pose_score(out.ee_quat, held_quat[:, None], held_quat[:, None, -1], reference=reference,
+                                 cone_deg=cone_deg, cone_axis=cone_axis))
         results[name] = sc
         arrays[name] = out.q
         timing[name] = {"compile_s": c_s, "wall_s": w_s}
-        say(f"[loo] {name}: median E_q {np.median(sc['E_q_deg']):.2f} deg, max E_g {np.max(sc['E_g_mm']):.3f} mm "
+        angle = f", max angle {np.max(sc['E_angle_deg']):.3f} deg" if pose else ""
+        say(f"[loo] {name}: median E_q {np.median(sc['E_q_deg']):.2f} deg, max E_g {np.max(sc['E_g_mm']):.3f} mm{angle} "
             f"({w_s:.1f} s + {c_s:.1f} s compile)")
 
     # references that need no search and no goal
     others_mean = np.stack([held_q[[j for j in range(m) if j != k]].mean(0) for k in range(m)])  # (M, N, D)
-    fk = jax.jit(jax.vmap(jax.vmap(policy.kin.fk)))
+    fk = jax.jit(jax.vmap(jax.vmap(hybrid.position_fk(policy.kin))))
+    fk_pose = jax.jit(jax.vmap(jax.vmap(policy.kin.fk_pose))) if pose else None
     ref_q = {"mean_of_demos": others_mean,
              "joint_pdmp": np.asarray(jax.vmap(lambda mdl, q0: hybrid._towards(
                  mdl.joint_affine, q0, mdl.q_final_mean, policy.config.exact_endpoint))(models, jnp.asarray(starts, dtype)))}
@@ -162,8 +236,24 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
         ee = np.asarray(fk(jnp.asarray(q, dtype)))
         sc = score(q[:, None], ee[:, None], held_q[:, None], held_x[:, None], goals[:, None], lower, upper)
         sc["cost_ratio"] = np.full((m, 1), np.nan)
+        if pose:
+            ref_quat = np.asarray(fk_pose(jnp.asarray(q, dtype))[1])
+            sc.update(pose_score(ref_quat[:, None], held_quat[:, None], held_quat[:, None, -1], reference=reference,
+                                 cone_deg=cone_deg, cone_axis=cone_axis))
         results[name] = sc
         arrays[name] = q[:, None]
+    orientation = None
+    if pose:
+        orientation = {"goal": "the held-out demo's last recorded orientation",
+                       "reference_wxyz": np.asarray(reference).tolist(),
+                       "reference": "mean (chordal L2) of the demonstrations' first orientations"}
+        if cone_deg is not None:
+            from jaxhybrid.orientation_scores import axis_cone_fraction
+
+            own = np.asarray(jax.vmap(lambda a: axis_cone_fraction(a, reference, cone_axis, cone_deg))(
+                jnp.asarray(held_quat)))
+            orientation.update({"cone_deg": float(cone_deg), "cone_axis": int(cone_axis),
+                                "demos_cone_fraction": own.tolist(), "demos_cone_fraction_median": float(np.median(own))})
 
     folds = []
     for k in range(m):
@@ -171,7 +261,7 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
                       "em_loglik": [float(cart_info.log_likelihood[k]), float(joint_info.log_likelihood[k])],
                       "methods": {meth: {s: np.asarray(v[k]).tolist() for s, v in sc.items()} for meth, sc in results.items()}})
     return {"num_folds": m, "num_seeds": num_seeds, "methods": list(methods), "references": list(REFERENCES),
-            "folds": folds, "summary": summarise(results), "timing": timing,
+            "orientation": orientation, "folds": folds, "summary": summarise(results), "timing": timing,
             "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
             "policy": {k: policy.info.get(k) for k in ("tau", "dt", "num_steps", "q_start_source")},
             "arrays": arrays}
@@ -211,11 +301,13 @@ def write_results(result: dict, out_dir, *, figure: bool = True, title: str = ""
     out.mkdir(parents=True, exist_ok=True)
     doc = {k: v for k, v in result.items() if k != "arrays"}
     _atomic_text(out / "metrics.json", json.dumps(doc, indent=2))
-    rows = [["fold", "method", "seed", *SCORES]]
+    first = result["folds"][0]["methods"] if result["folds"] else {}
+    extra = [s for s in POSE_SCORES if any(s in sc for sc in first.values())]
+    rows = [["fold", "method", "seed", *SCORES, *extra]]
     for fold in result["folds"]:
         for meth, sc in fold["methods"].items():
             for r in range(len(sc["E_q_deg"])):
-                rows.append([fold["name"], meth, r, *[sc[s][r] for s in SCORES]])
+                rows.append([fold["name"], meth, r, *[sc[s][r] for s in SCORES], *[sc[s][r] for s in extra]])
     import io
 
     buf = io.StringIO()
@@ -234,15 +326,30 @@ def write_results(result: dict, out_dir, *, figure: bool = True, title: str = ""
 def format_table(result: dict) -> str:
     """A Markdown table of the medians (and E_q quartiles) per method."""
     med, q = result["summary"]["median"], result["summary"]["E_q_deg_quartiles"]
-    lines = ["| method | E_q median [deg] (IQR) | E_g median [mm] | E_g max [mm] | final posture [deg] | hand path RMS [mm] "
-             "| samples beyond limits (total) | cost ratio |", "|---|---|---|---|---|---|---|---|"]
+    pose = bool(result.get("orientation"))
+    cone = pose and result["orientation"].get("cone_deg") is not None
+    head = ("| method | E_q median [deg] (IQR) | E_g median [mm] | E_g max [mm] | final posture [deg] | hand path RMS [mm] "
+            "| samples beyond limits (total) | cost ratio |")
+    if pose:
+        head += " angle max [deg] | path angle RMS [deg] |" + (" in cone median [%] |" if cone else "")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for meth in result["methods"] + result["references"]:
-        all_eg = [v for f in result["folds"] for v in f["methods"][meth]["E_g_mm"]]
-        beyond = sum(v for f in result["folds"] for v in f["methods"][meth]["samples_beyond_limits"])
+        vals = lambda s: [v for f in result["folds"] for v in f["methods"][meth][s]]  # noqa: E731
+        all_eg = vals("E_g_mm")
+        beyond = sum(vals("samples_beyond_limits"))
         cr = med[meth]["cost_ratio"]
-        lines.append(f"| {meth} | {med[meth]['E_q_deg']:.2f} ({q[meth]['E_q_deg_p25']:.2f}-{q[meth]['E_q_deg_p75']:.2f}) "
-                     f"| {med[meth]['E_g_mm']:.3f} | {max(all_eg):.3f} | {med[meth]['final_posture_deg']:.2f} "
-                     f"| {med[meth]['path_rms_mm']:.1f} | {int(beyond)} | {'-' if cr is None else f'{cr:.3f}'} |")
+        line = (f"| {meth} | {med[meth]['E_q_deg']:.2f} ({q[meth]['E_q_deg_p25']:.2f}-{q[meth]['E_q_deg_p75']:.2f}) "
+                f"| {med[meth]['E_g_mm']:.3f} | {max(all_eg):.3f} | {med[meth]['final_posture_deg']:.2f} "
+                f"| {med[meth]['path_rms_mm']:.1f} | {int(beyond)} | {'-' if cr is None else f'{cr:.3f}'} |")
+        if pose:
+            line += f" {max(vals('E_angle_deg')):.3f} | {med[meth]['path_angle_rms_deg']:.2f} |"
+            if cone:
+                line += f" {100 * med[meth]['cone_fraction']:.1f} |"
+        lines.append(line)
+    if cone:
+        o = result["orientation"]
+        lines.append(f"\nThe held-out demonstrations themselves: median {100 * o['demos_cone_fraction_median']:.1f} % of "
+                     f"samples within {o['cone_deg']:g} degrees (hand axis {'xyz'[o['cone_axis']]}) of the reference.")
     return "\n".join(lines)
 
 

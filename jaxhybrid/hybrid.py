@@ -40,8 +40,11 @@ from jaxhybrid.kinematics import ChainKinematics
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
 from jaxhybrid.pdmp import pad_demos as _pad_demos
 from jaxhybrid.pose_kinematics import PoseKinematics
-from jaxhybrid.qdmp import pose_coordinates
-from jaxhybrid.quaternion import align_hemisphere, check_quaternion, make_continuous, quat_angle, quat_error, quat_exp, quat_multiply
+from jaxhybrid.qdmp import pose_coordinates, pose_coordinates_at
+from jaxhybrid.quaternion import align_hemisphere, check_quaternion, lift_rotvec, quat_angle, quat_error, quat_exp, quat_multiply
+
+
+ORIENTATION_CHARTS = ("start", "goal")
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,11 @@ class HybridConfig:
             distance of it (m; default 1 mm; finite and > 0).
         goal_angle_tolerance_deg: for full-pose tasks, the hand must also end within this angle of
             the goal orientation (degrees; default 0.5; finite and > 0).
+        orientation_chart: coordinates of the orientation DMP of full-pose tasks: ``"start"`` (one
+            fixed chart at the demonstrations' mean start orientation,
+            :func:`jaxhybrid.qdmp.pose_coordinates_at`) or ``"goal"`` (the tangent space at each
+            goal, :func:`jaxhybrid.qdmp.pose_coordinates`). Both lift the coordinates continuously,
+            so motions may turn the hand by more than 180 degrees.
     """
 
     num_components: int = 4
@@ -71,8 +79,12 @@ class HybridConfig:
     exact_endpoint: bool = True
     goal_tolerance: float = 1e-3
     goal_angle_tolerance_deg: float = 0.5
+    orientation_chart: str = "start"
 
     def __post_init__(self):
+        if self.orientation_chart not in ORIENTATION_CHARTS:
+            raise InvalidInputError("config.orientation_chart", f"must be one of {ORIENTATION_CHARTS}, got "
+                                                                f"{self.orientation_chart!r}")
         tol = positive("config.goal_tolerance", scalar("config.goal_tolerance", self.goal_tolerance))
         object.__setattr__(self, "goal_tolerance", float(tol))
         atol = positive("config.goal_angle_tolerance_deg",
@@ -143,6 +155,9 @@ class HybridModel(NamedTuple):
     # full-pose models only (None otherwise); ``cart`` is then the 6-D pose DMP (qdmp)
     quat_start: jax.Array | None = None  # (4,) wxyz hand orientation at q_start
     quat_final_mean: jax.Array | None = None  # (4,) mean demonstrated final hand orientation (default goal)
+    rot_start_mean: jax.Array | None = None  # (3,) mean start orientation coordinates (lifted, qdmp) of the demos
+    rot_goal_mean: jax.Array | None = None  # (3,) mean goal orientation coordinates (zero in the goal chart)
+    quat_center: jax.Array | None = None  # (4,) centre of the fixed orientation chart (chart "start")
 
 
 class HybridProblem(NamedTuple):
@@ -191,7 +206,8 @@ def _default_dtype():
 
 def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upper, d_floor, *,
                      num_components: int = 4, em_config: EMConfig = EMConfig(),
-                     demo_weights=None, quats=None, quat_start=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+                     demo_weights=None, quats=None, quat_start=None,
+                     orientation_chart: str = "start") -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Pure core of :func:`fit_model` (jit with ``num_components``/``em_config`` static; vmappable).
 
     Args:
@@ -205,18 +221,27 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
             so one compile serves every M of a bucket.
         quats: optional (M, N, 4) wxyz hand orientations (unit, sign-continuous per demo): a full-pose
             model, whose Cartesian DMP is the 6-D pose DMP of :mod:`jaxhybrid.qdmp` (``p_cart`` then
-            has 6 dimensions); ``quat_start`` (4,) is the hand orientation at ``q_start``.
+            has 6 dimensions); ``quat_start`` (4,) is the hand orientation at ``q_start``;
+            ``orientation_chart`` (static) as :attr:`HybridConfig.orientation_chart`.
 
     Folds of a leave-one-out evaluation stack as a leading axis of every array argument
     (``jax.vmap(fit_model_arrays, in_axes=(None, None, 0, 0, ...))``): all folds fit in one call.
     """
-    cart_data = cart if quats is None else pose_coordinates(cart, quats)
+    center = None
+    if quats is None:
+        cart_data = cart
+    elif orientation_chart == "goal":
+        cart_data = pose_coordinates(cart, quats)
+    else:
+        center = mean_quat(quats[:, 0], demo_weights)
+        cart_data = pose_coordinates_at(cart, quats, center)
     cart_dmp, cart_info = fit_prob_dmp(p_cart, cart_data, num_components=num_components, em_config=em_config,
                                        demo_weights=demo_weights)
     joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config,
                                          demo_weights=demo_weights)
     model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor, demo_weights,
-                      quats=quats, quat_start=quat_start)
+                      quats=quats, quat_start=quat_start, pose_data=None if quats is None else cart_data,
+                      quat_center=center)
     return model, (cart_info, joint_info)
 
 
@@ -239,7 +264,7 @@ def _demo_mean(a, demo_weights):
 
 
 def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor,
-              demo_weights=None, *, quats=None, quat_start=None) -> HybridModel:
+              demo_weights=None, *, quats=None, quat_start=None, pose_data=None, quat_center=None) -> HybridModel:
     """The goal-independent precomputation on top of the two fitted probabilistic DMPs."""
     p_joint = joint_dmp.params
     precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, d_floor)
@@ -258,6 +283,10 @@ def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper,
         x_demo_mean=_demo_mean(cart, demo_weights),
         quat_start=quat_start,
         quat_final_mean=None if quats is None else mean_quat(quats[:, -1], demo_weights),
+        rot_start_mean=None if pose_data is None else _demo_mean(pose_data[:, 0, 3:], demo_weights),
+        rot_goal_mean=None if pose_data is None else _demo_mean(pose_data[:, -1, 3:], demo_weights),
+        quat_center=None if quats is None else (jnp.asarray([1.0, 0.0, 0.0, 0.0], quats.dtype) if quat_center is None
+                                                else quat_center),
     )
 
 
@@ -357,7 +386,14 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
         weights = jnp.asarray(weights, dtype)
     cart_j, joints_j = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
     quats_j = None if quats is None else jnp.asarray(quats, dtype)
-    cart_data = cart_j if quats is None else _pose_coordinates_jit(cart_j, quats_j)
+    center = None
+    if quats is None:
+        cart_data = cart_j
+    elif config.orientation_chart == "goal":
+        cart_data = _pose_coordinates_jit(cart_j, quats_j)
+    else:
+        center = mean_quat(quats_j[:, 0], weights)
+        cart_data = _pose_coordinates_at_jit(cart_j, quats_j, center)
     cart_dmp, cart_info = fit(p_cart, cart_data, num_components=int(config.num_components), em_config=config.em,
                               demo_weights=weights)
     joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em,
@@ -368,7 +404,8 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     else:
         x0, quat0 = kin.fk_pose(q0)
     model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
-                      jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0)
+                      jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0,
+                      pose_data=None if quats is None else cart_data, quat_center=center)
     for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
@@ -378,6 +415,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
 #: One jitted :func:`fit_prob_dmp` shared by every eager caller (compiled once per shapes and settings).
 _fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
 _pose_coordinates_jit = jax.jit(pose_coordinates)
+_pose_coordinates_at_jit = jax.jit(pose_coordinates_at)
 
 
 def check_demo_quats(demos, kin) -> np.ndarray:
@@ -395,11 +433,17 @@ def check_demo_quats(demos, kin) -> np.ndarray:
         raise InvalidInputError("demos.quats", "a full-pose (orientation) task needs the demonstrations' hand "
                                                "orientations (load them with an orientation key and its stated "
                                                "order, e.g. DemoSource(keys={'quats': ...}, quat_order='xyzw'))")
+    from jaxhybrid.qdmp import check_pose_demos
+
     quats = check_quaternion("demos.quats", quats, "wxyz")
     shape = np.shape(demos.cartesian)[:2] + (4,)
     if quats.shape != shape:
         raise InvalidInputError("demos.quats", f"expected {shape} (one orientation per sample), got {quats.shape}")
-    return np.stack([np.asarray(make_continuous(jnp.asarray(q))) for q in quats])
+    try:  # sign continuity, and consecutive samples close enough for the continuous lift (qdmp)
+        return check_pose_demos(np.asarray(demos.cartesian, float), quats, quat_order="wxyz")[1]
+    except InvalidInputError as exc:
+        msg = str(exc)
+        raise InvalidInputError("demos.quats", msg.split(": ", 1)[1] if msg.startswith(exc.field + ": ") else msg) from None
 
 
 def check_goals(goals, field_name: str = "goals") -> np.ndarray:
@@ -458,10 +502,15 @@ def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = Hyb
     if g_quat.shape != (4,):
         raise InvalidInputError("goal_quat", f"expected shape (4,) (wxyz), got {g_quat.shape}")
     g_quat = align_hemisphere(g_quat, quat0)
-    start6 = jnp.concatenate([x0, quat_error(quat0, g_quat)])
-    goal6 = jnp.concatenate([goal, jnp.zeros(3, x0.dtype)])
+    # start (and goal) coordinates on the demonstrations' branch (motions may turn the hand > 180 degrees)
+    center = g_quat if config.orientation_chart == "goal" else model.quat_center
+    y0 = lift_rotvec(quat_error(quat0, center), model.rot_start_mean)
+    yg = jnp.zeros(3, x0.dtype) if config.orientation_chart == "goal" else \
+        lift_rotvec(quat_error(g_quat, center), model.rot_goal_mean)
+    start6 = jnp.concatenate([x0, y0])
+    goal6 = jnp.concatenate([goal, yg])
     path6 = _towards(model.cart_affine, start6, goal6, config.exact_endpoint)
-    quat = quat_multiply(quat_exp(path6[:, 3:]), g_quat)
+    quat = quat_multiply(quat_exp(path6[:, 3:]), center)
     return HybridProblem(goal=goal, path=path6[:, :3], q_start=q0, goal_quat=g_quat, quat=quat)
 
 

@@ -405,7 +405,8 @@ class HybridPolicy:
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
                        "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance,
-                       "goal_angle_tolerance_deg": self.config.goal_angle_tolerance_deg},
+                       "goal_angle_tolerance_deg": self.config.goal_angle_tolerance_deg,
+                       "orientation_chart": self.config.orientation_chart},
             "settings": dataclasses.asdict(self.settings),
             "nullspace": self.nullspace_spec, "kinematics": self.kinematics,
             "kin_static": {"joint_types": list(getattr(chain, "joint_types", ())),
@@ -447,7 +448,8 @@ class HybridPolicy:
         config = hybrid.HybridConfig(num_components=c["num_components"], em=EMConfig(**c["em"]),
                                      ik_feedback=c["ik_feedback"], cost_feedback=c["cost_feedback"],
                                      exact_endpoint=c["exact_endpoint"], goal_tolerance=c.get("goal_tolerance", 1e-3),
-                                     goal_angle_tolerance_deg=c.get("goal_angle_tolerance_deg", 0.5))
+                                     goal_angle_tolerance_deg=c.get("goal_angle_tolerance_deg", 0.5),
+                                     orientation_chart=c.get("orientation_chart", "start"))
         sh = header["shapes"]
         template_model = _model_template(sh, config)
         model = _unflatten(template_model, arrays, "model", path)
@@ -502,7 +504,7 @@ def _model_template(shapes: dict, config: hybrid.HybridConfig):
     return jax.eval_shape(
         lambda pc, pj, c, j, q, x, lo, hi, fl, qu, q0: hybrid.fit_model_arrays(
             pc, pj, c, j, q, x, lo, hi, fl, num_components=config.num_components, em_config=config.em,
-            quats=qu, quat_start=q0)[0],
+            quats=qu, quat_start=q0, **({"orientation_chart": config.orientation_chart} if pose else {}))[0],
         p_cart, p_joint, spec(m, n, 3), spec(m, n, d), spec(d), spec(3), spec(d), spec(d), spec(), *extra)
 
 

@@ -24,9 +24,16 @@ Why this form:
 * A demonstration's own forcing reproduces it to round-off; a new goal orientation is reached
   exactly (the attractor correction), up to the Euler scheme's round-off.
 
-Limitation: the chart is valid for orientations within :math:`\\pi` of the goal (the log is
-discontinuous at :math:`\\pi`); :func:`fit_prob_pose_dmp_checked` refuses demonstrations that turn
-farther than :data:`MAX_ANGLE_FROM_GOAL` away from their goal.
+Rotations beyond 180 degrees: :math:`\\log` is discontinuous where the angle to the goal reaches
+:math:`\\pi` (its axis flips). The demonstrations' coordinates are therefore **lifted continuously**
+along each demo, backwards from its goal (:func:`jaxhybrid.quaternion.unwrap_rotvecs`: at every
+sample the equivalent rotation vector :math:`(\\theta + 2\\pi k) u` nearest to the next sample's),
+so a demo that turns the hand by 200 degrees has coordinates of norm 200 degrees at its start, and
+:math:`\\exp` maps every lift to the same quaternion. A new start is lifted to the branch nearest the
+demonstrations' start coordinates (``start_tangent_near`` of :func:`pose_rollout`; the hybrid model
+keeps their mean). Real pouring demonstrations turn the wrist by 86-180 degrees (Sawyer set).
+:func:`fit_prob_pose_dmp_checked` refuses demos whose consecutive samples are more than
+:data:`MAX_STEP_ANGLE` apart (too coarse to lift).
 
 Uncertainty: GMR gives the forcing covariance :math:`\\hat\\Sigma^f_n` (6x6, position-rotation
 cross terms included). Treating the forcing at each step as an independent Gaussian (the view of
@@ -56,13 +63,14 @@ from jaxhybrid.dmp import DMPParams, affine_rollout, endpoint_goal, extract_forc
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.gmm import EMConfig, EMInfo
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
-from jaxhybrid.quaternion import align_hemisphere, check_quaternion, make_continuous, quat_angle, quat_error, quat_exp, quat_multiply
+from jaxhybrid.quaternion import (align_hemisphere, check_quaternion, lift_rotvec, make_continuous, quat_angle, quat_error,
+                                  quat_exp, quat_multiply, unwrap_rotvecs)
 
 Array = jax.Array
 
-#: Largest accepted angle (rad) between a demonstrated orientation and its demo's goal (the
-#: tangent chart at the goal is singular at pi).
-MAX_ANGLE_FROM_GOAL = 0.95 * np.pi
+#: Largest accepted angle (rad) between consecutive demonstrated orientations: the continuous lift
+#: of the tangent coordinates needs samples well within pi of each other.
+MAX_STEP_ANGLE = 0.5 * np.pi
 
 
 class PosePath(NamedTuple):
@@ -103,9 +111,31 @@ def pose_coordinates(positions: Array, quats: Array) -> Array:
         quats: (M, N, 4) orientations, wxyz; each demo's goal is its last sample.
 
     Returns:
-        (M, N, 6); the rotational part of every demo ends at 0 (its goal).
+        (M, N, 6); the rotational part of every demo ends at 0 (its goal) and is lifted continuously
+        backwards from there (module docstring), so it may exceed pi in norm.
     """
-    tangent = jax.vmap(lambda q: orientation_coordinates(q, q[-1]))(quats)
+    tangent = jax.vmap(lambda q: unwrap_rotvecs(orientation_coordinates(q, q[-1]), reverse=True))(quats)
+    return jnp.concatenate([positions, tangent], axis=-1)
+
+
+def pose_coordinates_at(positions: Array, quats: Array, center: Array) -> Array:
+    """The 6-D DMP data in **one fixed chart** at ``center`` (4,): rows :math:`(x_n, \\log(q_n \\bar c))`,
+    lifted continuously forwards from each demo's first sample (so they may exceed pi in norm).
+
+    The alternative to :func:`pose_coordinates` (a chart at each demo's own goal) used by the
+    hybrid pipeline by default, with the chart at the demonstrations' mean start orientation: all
+    demos are then expressed about the same axes, and the GMM averages comparable forcing terms
+    even when the demonstrated goal orientations differ by up to 180 degrees (as in the Sawyer
+    pouring set). Each demo's goal is then its last sample's coordinates, as for positions.
+
+    Args:
+        positions: (M, N, 3); quats: (M, N, 4) wxyz; center: (4,) wxyz chart centre.
+
+    Returns:
+        (M, N, 6).
+    """
+    center = jnp.asarray(center, quats.dtype)
+    tangent = jax.vmap(lambda q: unwrap_rotvecs(quat_error(q, center)))(quats)
     return jnp.concatenate([positions, tangent], axis=-1)
 
 
@@ -135,7 +165,7 @@ def fit_prob_pose_dmp(params: DMPParams, positions: Array, quats: Array, num_com
 
 
 def pose_rollout(params: DMPParams, forcing: Array, start_pos: Array, start_quat: Array, goal_pos: Array,
-                 goal_quat: Array, *, endpoint_exact: bool = True) -> PosePath:
+                 goal_quat: Array, *, endpoint_exact: bool = True, start_tangent_near: Array | None = None) -> PosePath:
     """Roll the pose DMP out from a start pose towards a goal pose.
 
     Args:
@@ -145,13 +175,19 @@ def pose_rollout(params: DMPParams, forcing: Array, start_pos: Array, start_quat
         goal_pos: (3,) goal position; goal_quat: (4,) goal orientation (wxyz; its sign is irrelevant).
         endpoint_exact: static; shift the attractor so that the last step lands exactly on the goal
             (:func:`jaxhybrid.dmp.endpoint_goal`); else the attractor is the goal itself.
+        start_tangent_near: optional (3,): lift the start's coordinates to the branch nearest these
+            (e.g. the demonstrations' start coordinates, for motions turning more than 180 degrees);
+            ``None`` keeps the principal branch (angle <= pi).
 
     Returns:
         A :class:`PosePath`. Vmappable over every array argument.
     """
     start_quat, goal_quat = jnp.asarray(start_quat), jnp.asarray(goal_quat)
     goal_quat = align_hemisphere(goal_quat, start_quat)
-    y0 = jnp.concatenate([jnp.asarray(start_pos), orientation_coordinates(start_quat, goal_quat)]).astype(forcing.dtype)
+    y_rot = orientation_coordinates(start_quat, goal_quat)
+    if start_tangent_near is not None:
+        y_rot = lift_rotvec(y_rot, jnp.asarray(start_tangent_near, y_rot.dtype))
+    y0 = jnp.concatenate([jnp.asarray(start_pos), y_rot]).astype(forcing.dtype)
     goal = jnp.concatenate([jnp.asarray(goal_pos, forcing.dtype), jnp.zeros(3, forcing.dtype)])
     attractor = endpoint_goal(affine_rollout(params, forcing), y0, goal) if endpoint_exact else goal
     traj = rollout(params, y0, attractor, forcing)
@@ -160,11 +196,11 @@ def pose_rollout(params: DMPParams, forcing: Array, start_pos: Array, start_quat
                     tangent=tangent, velocity=traj.velocity, goal_quat=goal_quat, attractor=attractor)
 
 
-def mean_pose_rollout(pdmp: ProbDMP, start_pos, start_quat, goal_pos, goal_quat, *, endpoint_exact: bool = True
-                      ) -> PosePath:
+def mean_pose_rollout(pdmp: ProbDMP, start_pos, start_quat, goal_pos, goal_quat, *, endpoint_exact: bool = True,
+                      start_tangent_near=None) -> PosePath:
     """:func:`pose_rollout` with the GMR mean forcing (the most likely reproduction)."""
     return pose_rollout(pdmp.params, pdmp.forcing_mean, start_pos, start_quat, goal_pos, goal_quat,
-                        endpoint_exact=endpoint_exact)
+                        endpoint_exact=endpoint_exact, start_tangent_near=start_tangent_near)
 
 
 def pose_path_covariance(pdmp: ProbDMP) -> Array:
@@ -200,8 +236,8 @@ def check_pose_demos(positions, quats, *, quat_order: str) -> tuple[np.ndarray, 
 
     Raises:
         InvalidInputError: naming ``positions``, ``quats`` or ``quats.order``: shapes, NaN, a
-            quaternion not unit length, an order not stated, or a demo turning farther than
-            :data:`MAX_ANGLE_FROM_GOAL` from its goal.
+            quaternion not unit length, an order not stated, or consecutive samples of a demo more
+            than :data:`MAX_STEP_ANGLE` apart.
     """
     positions = as_finite_array("positions", positions, ndim=3)
     if positions.shape[-1] != 3 or positions.shape[1] < 2:
@@ -211,12 +247,13 @@ def check_pose_demos(positions, quats, *, quat_order: str) -> tuple[np.ndarray, 
         raise InvalidInputError("quats", f"expected shape {positions.shape[:2] + (4,)} (one orientation per "
                                          f"position sample), got {quats.shape}")
     quats = np.stack([np.asarray(make_continuous(jnp.asarray(q))) for q in quats])
-    angles = np.asarray(quat_angle(quats, quats[:, -1:, :]))
-    if np.any(angles > MAX_ANGLE_FROM_GOAL):
-        m, n = np.unravel_index(int(np.argmax(angles)), angles.shape)
-        raise InvalidInputError("quats", f"demo {m} is {np.degrees(angles[m, n]):.1f} degrees from its goal "
-                                         f"orientation at sample {n}; the orientation DMP's tangent space at the goal "
-                                         f"needs less than {np.degrees(MAX_ANGLE_FROM_GOAL):.0f} degrees")
+    steps = np.asarray(quat_angle(quats[:, 1:], quats[:, :-1]))
+    if steps.size and np.any(steps > MAX_STEP_ANGLE):
+        m, n = np.unravel_index(int(np.argmax(steps)), steps.shape)
+        raise InvalidInputError("quats", f"demo {m} turns {np.degrees(steps[m, n]):.1f} degrees between samples {n} "
+                                         f"and {n + 1}; the orientation coordinates are lifted continuously along each "
+                                         f"demo, which needs consecutive samples less than "
+                                         f"{np.degrees(MAX_STEP_ANGLE):.0f} degrees apart (resample more finely)")
     return positions, quats
 
 
@@ -237,6 +274,6 @@ def fit_prob_pose_dmp_checked(params: DMPParams, positions, quats, num_component
                     em_config=em_config, reg=reg)
 
 
-__all__ = ["MAX_ANGLE_FROM_GOAL", "PosePath", "check_pose_demos", "fit_prob_pose_dmp", "fit_prob_pose_dmp_checked",
+__all__ = ["MAX_STEP_ANGLE", "pose_coordinates_at", "PosePath", "check_pose_demos", "fit_prob_pose_dmp", "fit_prob_pose_dmp_checked",
            "mean_pose_rollout", "orientation_coordinates", "orientation_from_coordinates", "pose_coordinates",
            "pose_forcing", "pose_path_covariance", "pose_rollout"]

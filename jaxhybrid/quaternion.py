@@ -148,6 +148,44 @@ def quat_log_entries(q) -> list:
     return [coef * x, coef * y, coef * z]
 
 
+def lift_rotvec(v: Array, near: Array) -> Array:
+    """The rotation vector of the same rotation as ``v`` (..., 3) that is closest to ``near`` (..., 3).
+
+    A rotation of angle theta about u has the rotation vectors (theta + 2 pi k) u for every integer k
+    (k < 0 flips the axis); :func:`quat_log` returns the one with theta in [0, pi]. Choosing k so that
+    the result is nearest to ``near`` gives a continuous lift along a sequence, which removes the
+    cut at pi: rotations of more than 180 degrees keep continuous coordinates.
+
+    Examples:
+        >>> import jax.numpy as jnp
+        >>> [round(float(x), 4) for x in lift_rotvec(jnp.array([0.0, 0.0, -3.0]), jnp.array([0.0, 0.0, 3.2]))]
+        [0.0, 0.0, 3.2832]
+    """
+    v, near = jnp.asarray(v), jnp.asarray(near)
+    theta = jnp.linalg.norm(v, axis=-1, keepdims=True)
+    near_norm = jnp.linalg.norm(near, axis=-1, keepdims=True)
+    tiny = 1e-12
+    axis = jnp.where(theta > tiny, v / jnp.maximum(theta, tiny),
+                     jnp.where(near_norm > tiny, near / jnp.maximum(near_norm, tiny), 0.0))
+    k = jnp.round((jnp.sum(near * axis, axis=-1, keepdims=True) - theta) / (2.0 * jnp.pi))
+    return v + (2.0 * jnp.pi) * k * axis
+
+
+def unwrap_rotvecs(vs: Array, *, reverse: bool = False) -> Array:
+    """Continuous lift (N, 3) of a sequence of rotation vectors (N, 3) (:func:`lift_rotvec` step by
+    step, from the first sample, or from the last one with ``reverse``; that end is kept as is)."""
+    vs = jnp.asarray(vs)
+    seq = vs[::-1] if reverse else vs
+
+    def step(prev, v):
+        y = lift_rotvec(v, prev)
+        return y, y
+
+    _, rest = jax.lax.scan(step, seq[0], seq[1:])
+    out = jnp.concatenate([seq[:1], rest], axis=0)
+    return out[::-1] if reverse else out
+
+
 def quat_error(a: Array, b: Array) -> Array:
     """Rotation vector :math:`\\log(a \\bar b)` (..., 3), world frame: the rotation taking b to a.
 

@@ -196,9 +196,52 @@ def test_bad_pose_demos_name_the_field():
         qdmp.fit_prob_pose_dmp_checked(params, pos, quats[:, :-1], 2, quat_order="wxyz")
     with pytest.raises(InvalidInputError, match="params"):
         qdmp.fit_prob_pose_dmp_checked(make_dmp_params(3, tau=TAU, dt=0.01), pos, quats, 2, quat_order="wxyz")
-    far = Rotation.from_rotvec(np.linspace(0, 1, NUM_STEPS)[:, None] * np.array([0.0, 0.0, 3.1])).as_quat(scalar_first=True)
-    with pytest.raises(InvalidInputError, match="quats: demo 0 is .* degrees from its goal"):
-        qdmp.fit_prob_pose_dmp_checked(params, pos[:1], far[None], 1, quat_order="wxyz")
+    coarse = Rotation.from_rotvec(np.linspace(0, 1, 4)[:, None] * np.array([0.0, 0.0, 6.0])).as_quat(scalar_first=True)
+    with pytest.raises(InvalidInputError, match="quats: demo 0 turns .* degrees between samples 0 and 1"):
+        qdmp.fit_prob_pose_dmp_checked(_params(), pos[:1, :4], coarse[None], 1, quat_order="wxyz")
+
+
+@pytest.mark.parametrize("total_deg", [170.0, 200.0, 300.0])
+def test_turns_beyond_180_degrees_are_lifted_and_reproduced(x64, total_deg):
+    """A demo turning the hand by more than pi: its coordinates are lifted continuously (no jump at
+    the cut locus of log), both charts, and its own forcing reproduces it."""
+    t = np.linspace(0.0, 1.0, NUM_STEPS)
+    axis = np.array([0.3, -0.2, 0.93]) / np.linalg.norm([0.3, -0.2, 0.93])
+    angles = np.radians(total_deg) * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    rot0 = Rotation.from_rotvec([0.2, 0.1, -0.3])
+    quats = (Rotation.from_rotvec(angles[:, None] * axis) * rot0).as_quat(scalar_first=True)  # world-frame turn
+    pos = 0.1 * np.stack([t, t**2, np.sin(t)], axis=-1)
+    params = _params()
+    for coords in (qdmp.pose_coordinates(jnp.asarray(pos[None]), jnp.asarray(quats[None]))[0],
+                   qdmp.pose_coordinates_at(jnp.asarray(pos[None]), jnp.asarray(quats[None]), jnp.asarray(quats[0]))[0]):
+        rot = np.asarray(coords[:, 3:])
+        assert np.max(np.linalg.norm(np.diff(rot, axis=0), axis=-1)) < 0.2  # continuous (a 2 pi jump would be ~6)
+        span = np.linalg.norm(rot[0] - rot[-1])
+        np.testing.assert_allclose(span, np.radians(total_deg), rtol=1e-9)  # the whole turn, not 360 - it
+    # reproduction with its own forcing (goal chart), from the lifted start
+    f = qdmp.pose_forcing(params, jnp.asarray(pos), jnp.asarray(quats))
+    y0 = qdmp.pose_coordinates(jnp.asarray(pos[None]), jnp.asarray(quats[None]))[0, 0, 3:]
+    path = qdmp.pose_rollout(params, f, pos[0], quats[0], pos[-1], quats[-1], endpoint_exact=False, start_tangent_near=y0)
+    err = np.asarray(qt.quat_angle(path.quat, jnp.asarray(quats)))
+    assert np.max(err) < 1e-6
+    # without the hint the principal branch turns the other way round for turns beyond 180 degrees
+    plain = qdmp.pose_rollout(params, f, pos[0], quats[0], pos[-1], quats[-1], endpoint_exact=False)
+    worst = float(np.max(np.asarray(qt.quat_angle(plain.quat, jnp.asarray(quats)))))
+    assert (worst < 1e-6) == (total_deg < 180.0)
+
+
+def test_lift_rotvec_keeps_the_rotation_and_picks_the_nearest_branch(x64):
+    rng = np.random.default_rng(3)
+    v = Rotation.from_quat(rng.normal(size=(50, 4))).as_rotvec()
+    near = rng.normal(size=(50, 3)) * 4.0
+    lifted = np.asarray(qt.lift_rotvec(jnp.asarray(v), jnp.asarray(near)))
+    # same rotation (SciPy), and no other branch (theta + 2 pi k) u is closer to `near`
+    np.testing.assert_allclose(Rotation.from_rotvec(np.array(lifted)).as_matrix(), Rotation.from_rotvec(v).as_matrix(), atol=1e-9)
+    u = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    th = np.linalg.norm(v, axis=-1)
+    for k in range(-3, 4):
+        other = (th + 2 * np.pi * k)[:, None] * u
+        assert np.all(np.linalg.norm(lifted - near, axis=-1) <= np.linalg.norm(other - near, axis=-1) + 1e-9)
 
 
 def test_xyzw_order_is_converted_and_sign_flips_are_tolerated(x64):
