@@ -234,6 +234,7 @@ class SweepOutcome(NamedTuple):
     limit_violation: jax.Array  # () largest distance beyond a limit (rad)
     ess_last: jax.Array  # () effective sample size of the last update's weights
     cost_trace: jax.Array  # (U,) cost of the mean theta before each update
+    final_parts: jax.Array  # (3,) J_e, J_l, J_s (eq. 11-13, unweighted) at the final theta: final_cost = gamma @ them
 
 
 def combinations(axes: dict[str, list]) -> list[dict]:
@@ -310,7 +311,8 @@ def make_sweep_fn(kin, model: hybrid.HybridModel, nullspace, params: hybrid.Hybr
         return SweepOutcome(theta=theta, final_cost=res.cost.total, initial_cost=trace.cost[0],
                             goal_error=res.goal_error, joint_rms=jnp.sqrt(jnp.mean(jnp.square(res.q - ref))),
                             num_beyond_limits=res.num_beyond_limits, limit_violation=res.limit_violation,
-                            ess_last=trace.ess[-1], cost_trace=trace.cost)
+                            ess_last=trace.ess[-1], cost_trace=trace.cost,
+                            final_parts=jnp.stack([res.cost.mismatch, res.cost.limits, res.cost.smoothness]))
 
     return one
 
@@ -377,7 +379,8 @@ def _references(cfg: dict, robot, policy, goals: list) -> tuple[np.ndarray, str]
 
 
 COLUMNS = ("combination", "c", "sigma_eps", "gamma", "d_floor", "seed", "goal", "final_cost", "initial_cost",
-           "goal_error_mm", "joint_rms_deg", "samples_beyond_limits", "limit_violation_rad", "ess_last")
+           "goal_error_mm", "joint_rms_deg", "samples_beyond_limits", "limit_violation_rad", "ess_last",
+           "final_J_e", "final_J_l", "final_J_s")
 
 
 def result_rows(axes: dict, out: SweepOutcome) -> list[dict]:
@@ -391,6 +394,7 @@ def result_rows(axes: dict, out: SweepOutcome) -> list[dict]:
             "goal_error_mm": float(out.goal_error[i]) * 1e3, "joint_rms_deg": float(np.degrees(out.joint_rms[i])),
             "samples_beyond_limits": int(out.num_beyond_limits[i]),
             "limit_violation_rad": float(out.limit_violation[i]), "ess_last": float(out.ess_last[i]),
+            **{f"final_{name}": float(out.final_parts[i, j]) for j, name in enumerate(("J_e", "J_l", "J_s"))},
         })
     return rows
 

@@ -65,7 +65,8 @@ def _reference_runs(cfg, axes):
                                           SearchConfig(int(cfg["optimizer"]["num_rollouts"]),
                                                        int(cfg["optimizer"]["num_updates"])))
                 res = hybrid.evaluate_rollout(_p.kin, model, problem, theta, _p.nullspace, hparams, _p.config)
-                return theta, res.cost.total, res.goal_error, trace.ess[-1], res.q
+                return theta, res.cost.total, res.goal_error, trace.ess[-1], res.q, jnp.stack(
+                    [res.cost.mismatch, res.cost.limits, res.cost.smoothness])
 
         sp = make_search_params(pol.nullspace.num_params, c=combo["c"], sigma_eps=combo["sigma_eps"])
         sp = jax.tree.map(lambda a: jnp.asarray(a, float), sp)  # as the hybrid method does
@@ -105,7 +106,7 @@ def _check_every_combination(planar_cfg):
     assert len(traces) == 1 and timing.num_batches == 3 and timing.num_combinations == 64  # one compile
     refs, policies = _reference_runs(cfg, axes)
     assert len(policies) == 4
-    for i, (theta, cost, goal_error, ess, q) in enumerate(refs):
+    for i, (theta, cost, goal_error, ess, q, parts) in enumerate(refs):
         assert outcome.theta.dtype == np.float64
         np.testing.assert_allclose(outcome.theta[i], theta, rtol=1e-9, atol=1e-12, err_msg=f"combination {i}")
         np.testing.assert_allclose(outcome.final_cost[i], cost, rtol=1e-9, err_msg=f"combination {i}")
@@ -113,6 +114,8 @@ def _check_every_combination(planar_cfg):
         np.testing.assert_allclose(outcome.ess_last[i], ess, rtol=1e-9)
         rms = np.sqrt(np.mean((q - np.asarray(policy.model.q_demo_mean)) ** 2))
         np.testing.assert_allclose(outcome.joint_rms[i], rms, rtol=1e-9)
+        np.testing.assert_allclose(outcome.final_parts[i], parts, rtol=1e-9, err_msg=f"combination {i}")
+    np.testing.assert_allclose(np.sum(outcome.final_parts * np.asarray(grid.gamma), axis=-1), outcome.final_cost, rtol=1e-9)
     # the axes really change the result (no axis silently ignored)
     costs = outcome.final_cost.reshape(2, 2, 2, 2, 2, 2)
     for axis in range(6):
@@ -132,12 +135,14 @@ def test_sweep_command_writes_one_row_per_combination(planar_cfg, tmp_path):
     assert data["timing"]["combinations"] == 6 and data["timing"]["rollouts"] == 6 * 5 * 3
     assert data["timing"]["compile_s"] > 0 and data["versions"]["jax"] == jax.__version__
     lines = (tmp_path / "results.csv").read_text().splitlines()
-    assert len(lines) == 7 and lines[0].startswith("combination,c,sigma_eps")
+    assert len(lines) == 7 and lines[0].startswith("combination,c,sigma_eps") and lines[0].endswith("final_J_e,final_J_l,final_J_s")
     assert res["rows"] == rows
     summary = json.loads((tmp_path / "metrics.json").read_text())  # marks the job finished
     assert summary["combinations"] == 6 and summary["lowest_final_cost"]["final_cost"] == min(r["final_cost"] for r in rows)
+    gamma = np.asarray(cfg["cost"]["gamma"])
     for r in rows:
         assert r["goal_error_mm"] < 1.0 and r["final_cost"] <= r["initial_cost"] * 1.5
+        np.testing.assert_allclose(gamma @ [r["final_J_e"], r["final_J_l"], r["final_J_s"]], r["final_cost"], rtol=1e-5)
         assert 1.0 <= r["ess_last"] <= 4.0
 
 
