@@ -1,4 +1,11 @@
-"""Random reachable goals from a checkout: same as the installed ``jaxhybrid random-goals``."""
+"""Random reachable goals from a checkout: same as the installed ``jaxhybrid random-goals``.
+
+Every comparator (theta0, joint_prior, joint_dmp0, hybrid, hybrid_residual) on ``num_goals``
+random goals of the COMAN teacher, scored against the teacher's own motion; writes
+``random_goals.json`` and ``fig_random_goals.png`` (see :mod:`jaxhybrid.paper.random_goals`).
+
+    python experiments/random_goals.py num_goals=100 optimizer.num_updates=80
+"""
 
 import os
 import sys

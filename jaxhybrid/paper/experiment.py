@@ -87,9 +87,13 @@ def write_json_atomic(path: Path, data) -> None:
 
 
 def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> Callable:
-    """``search(key, theta0, problem) -> (theta, trace)``: eq. 15 for one goal, vmappable over goals/seeds."""
+    """``search(key, theta0, problem) -> (theta, trace)``: eq. 15 for one goal, vmappable over goals/seeds.
+
+    The cost is :func:`jaxhybrid.hybrid.batch_cost_parts`, so ``trace.parts`` (U, 3) holds J_e,
+    J_l, J_s of the mean theta before every update (``trace.cost = trace.parts @ gamma``).
+    """
     def search(key, theta, problem):
-        cost = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+        cost = lambda th: hybrid.batch_cost_parts(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
         return run_search(key, cost, theta, sparams, sconfig)
     return search
 
@@ -314,6 +318,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
                          f"{costs}  ({time.perf_counter() - t0:.1f} s)")
         w_search += time.perf_counter() - t0
     cost_curve = np.asarray(done_trace.cost)  # (G, R, U)
+    parts_curve = np.asarray(done_trace.parts)  # (G, R, U, 3): J_e, J_l, J_s of the mean theta
     theta_hist = np.asarray(done_trace.theta)  # (G, R, U, P)
     theta = jnp.asarray(theta)
 
@@ -358,7 +363,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     return Stage(**{**vars(st), **{k: v for k, v in locals().items() if k in _OPTIMISED}})
 
 
-_OPTIMISED = {'cbase', 'tbase', 'base', 'theta0', 'key', 'c_search', 'w_search', 'theta', 'cost_curve', 'theta_hist', 'eval_runs', 'eval_goals', 'final', 'initial', 'grad_res', 'cma_res', 'evolution', 'c_eval', 'w_eval'}
+_OPTIMISED = {'cbase', 'tbase', 'base', 'theta0', 'key', 'c_search', 'w_search', 'theta', 'cost_curve', 'parts_curve', 'theta_hist', 'eval_runs', 'eval_goals', 'final', 'initial', 'grad_res', 'cma_res', 'evolution', 'c_eval', 'w_eval'}
 
 
 def evolution_updates(num_updates: int) -> np.ndarray:
@@ -430,6 +435,7 @@ def evaluate(st: Stage) -> dict:
         }
         initial_mean = float(np.mean(initial.cost.total[g]))
         gm["hybrid"]["final_over_initial_cost"] = float(np.mean(final.cost.total[g]) / initial_mean)
+        gm["hybrid"]["cost_parts_per_update"] = parts_per_update(st.parts_curve[g], st.cost_curve[g], cfg["cost"]["gamma"])
         for name, res in (("gradient", grad_res), ("cmaes", cma_res)):
             if res:
                 fr = res[3]
@@ -438,6 +444,23 @@ def evaluate(st: Stage) -> dict:
                             "cartesian_rms_to_dmp_mm": float(fr.cartesian_rms[g]) * 1e3}
         metrics["goals"][f"goal{g}"] = gm
     return metrics
+
+
+PART_NAMES = ("J_e", "J_l", "J_s")
+
+
+def parts_per_update(parts, cost, gamma) -> dict:
+    """JSON-ready parts of J per update, mean over runs: ``parts`` (R, U, 3), ``cost`` (R, U).
+
+    ``J_e``, ``J_l``, ``J_s`` are unweighted (eq. 11-13); ``gamma`` weighs them into ``cost`` (eq. 14).
+    """
+    parts, cost = np.asarray(parts, float), np.asarray(cost, float)
+    out = {"gamma": [float(v) for v in gamma], "note": "mean theta before each update, mean over runs; "
+                                                       "cost = gamma[0] J_e + gamma[1] J_l + gamma[2] J_s"}
+    for i, name in enumerate(PART_NAMES):
+        out[name] = parts[..., i].mean(axis=0).tolist()
+    out["cost"] = cost.mean(axis=0).tolist()
+    return out
 
 
 def write(st: Stage, metrics: dict, progress: Callable[[str], None] = _log.info) -> dict:
@@ -557,80 +580,12 @@ def sample_reachable_goals(teacher, num: int, seed: int = 0, low=(0.12, -0.30, 0
 
 
 def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int = 0,
-                     progress: Callable[[str], None] = _log.info) -> dict:
-    """Hybrid (one run per goal) vs the theta = 0 baseline on ``num_goals`` random reachable goals.
+                     progress: Callable[[str], None] = _log.info, **kwargs) -> dict:
+    """Every comparator (theta0, joint_prior, joint_dmp0, hybrid, hybrid_residual) on ``num_goals``
+    random reachable goals: :func:`jaxhybrid.paper.random_goals.run_random_goals` (``kwargs`` go there).
 
-    All goals are optimised together: one compiled call per chunk of updates. Writes
-    ``random_goals.json`` and ``fig_random_goals.png`` into ``out_dir``.
+    Writes ``random_goals.json`` and ``fig_random_goals.png`` into ``out_dir``.
     """
-    cfg = merge(DEFAULTS, cfg)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    opt = cfg["optimizer"]
-    robot = make_robot(cfg)
-    nspace = make_nullspace(cfg["nullspace"], robot)
-    sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
-    sconfig = SearchConfig(int(opt["num_rollouts"]), int(opt["chunk"]), str(opt["weighting"]))
-    num_updates = int(opt["num_updates"])
-    robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = setup(cfg, robot)
-    goals_np, truth_q = sample_reachable_goals(teacher, num_goals, seed)
-    goals = jnp.asarray(goals_np, jnp.float32)
-    problems = jax.vmap(hybrid.make_problem, in_axes=(None, 0, None))(model, goals, hconfig)
-    base = jax.jit(jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig)))(problems)
+    from jaxhybrid.paper import random_goals
 
-    one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
-
-    def chunk(keys, thetas):
-        return jax.vmap(one)(keys, thetas, problems)
-
-    theta = jnp.zeros((num_goals, nspace.num_params), jnp.float32)
-    t0 = time.perf_counter()
-    compiled, compile_s = progress_.compile_call(chunk, jax.random.split(jax.random.key(seed), num_goals), theta,
-                                                 label="search")
-    t0 = time.perf_counter()
-    for i in range(num_updates // sconfig.num_updates):
-        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), num_goals)
-        theta, tr = progress_.call(compiled, keys, theta)
-        progress(f"[random goals] update {(i + 1) * sconfig.num_updates}/{num_updates}  ({time.perf_counter() - t0:.1f} s)")
-    wall = time.perf_counter() - t0
-    evaluate = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))
-    final = evaluate(problems, theta)
-    initial = evaluate(problems, jnp.zeros_like(theta))
-    hyb = joint_rms(final.q, truth_q)
-    bas = joint_rms(base.q, truth_q)
-    improvement = 1.0 - hyb / bas
-    ratio = np.asarray(final.cost.total) / np.asarray(initial.cost.total)
-    pct = lambda x: {p: float(np.percentile(x, p)) for p in (5, 25, 50, 75, 95)}  # noqa: E731
-    result = {
-        "num_goals": num_goals, "settings": cfg, "versions": versions(),
-        "fraction_hybrid_better": float(np.mean(hyb < bas)),
-        "joint_rms_improvement": {**_stats(improvement), "percentiles": pct(improvement)},
-        "hybrid_joint_rms_rad": _stats(hyb), "baseline_joint_rms_rad": _stats(bas),
-        "hybrid_at_theta0_joint_rms_rad": _stats(joint_rms(initial.q, truth_q)),
-        "final_over_initial_cost": {**_stats(ratio), "percentiles": pct(ratio)},
-        "fraction_cost_halved": float(np.mean(ratio <= 0.5)),
-        "hybrid_goal_error_mm": _stats(np.asarray(final.goal_error) * 1e3),
-        "baseline_goal_error_mm": _stats(np.asarray(base.goal_error) * 1e3),
-        "hybrid_cartesian_rms_to_dmp_mm": _stats(np.asarray(final.cartesian_rms) * 1e3),
-        "baseline_cartesian_rms_to_dmp_mm": _stats(np.asarray(base.cartesian_rms) * 1e3),
-        "timing": {"compile_s": compile_s, "wall_s": wall,
-                   "rollouts": num_goals * (sconfig.num_rollouts + 1) * num_updates},
-        "goals": goals_np.tolist(),
-    }
-    write_json_atomic(out / "random_goals.json", result)
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    axes[0].hist(improvement * 100, bins=20, color="navy")
-    axes[0].axvline(0, color="k", lw=1)
-    axes[0].set_xlabel("joint RMS improvement over the baseline [%]")
-    axes[0].set_ylabel("goals")
-    axes[1].scatter(bas, hyb, s=10, color="navy")
-    lim = [0, max(bas.max(), hyb.max()) * 1.05]
-    axes[1].plot(lim, lim, "k--", lw=1)
-    axes[1].set_xlabel("baseline joint RMS to teacher [rad]")
-    axes[1].set_ylabel("hybrid joint RMS to teacher [rad]")
-    fig.suptitle(f"{num_goals} random reachable goals, {cfg['task']['name']}")
-    plots._save(fig, out / "fig_random_goals.png")
-    progress(f"[random goals] hybrid better on {result['fraction_hybrid_better'] * 100:.0f}% of goals; written {out}")
-    return result
+    return random_goals.run_random_goals(cfg, out_dir, num_goals, seed, progress, **kwargs)

@@ -243,3 +243,54 @@ def hand_path_3d_figure(path, paths, goal=None, demos_x=None, title="", *, colou
     ax.legend(fontsize=fontsize - 2, loc="upper left")
     ax.set_title(title + ("\n" if title else "") + "o start, square end", fontsize=fontsize)
     return _save(fig, path)
+
+
+def random_goals_figure(path, scores, *, pairs=(), baselines=(), title="", ylabel="joint RMS to the teacher [deg]",
+                        fontsize=11):
+    """Every method's per-goal score (box + jittered dots), then one paired panel per ``(x, y)``.
+
+    Args:
+        path: output PNG.
+        scores: method -> (G,) per-goal score (lower is better), in the order drawn.
+        pairs: ``(x_method, y_method)`` pairs: one scatter each, a dot per goal, the diagonal
+            dashed; the title gives the fraction of goals where ``y`` is strictly lower.
+        baselines: methods drawn in grey (the rest in the motion colours).
+    """
+    names = list(scores)
+    vals = [np.asarray(scores[m], float) for m in names]
+    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(1.3 * len(names) + 2.5 + 4.2 * len(pairs), 4.6),
+                             squeeze=False, gridspec_kw={"width_ratios": [max(len(names), 2) * 0.45] + [1.0] * len(pairs)})
+    axes = axes[0]
+    ax = axes[0]
+    colours, k = {}, 0
+    for m in names:
+        if m in baselines:
+            colours[m] = "0.45"
+        else:
+            colours[m] = MOTION_COLOURS[k % len(MOTION_COLOURS)]
+            k += 1
+    ax.boxplot(vals, positions=range(len(names)), widths=0.55, showfliers=False,
+               medianprops={"color": "k", "lw": 2})
+    rng = np.random.default_rng(0)
+    for i, (m, v) in enumerate(zip(names, vals)):
+        ax.scatter(i + rng.uniform(-0.18, 0.18, v.shape), v, s=9, alpha=0.6, color=colours[m], zorder=3)
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=25, ha="right", fontsize=fontsize - 1)
+    ax.set_ylabel(ylabel, fontsize=fontsize)
+    ax.grid(alpha=0.3, axis="y")
+    ax.set_title(f"{vals[0].size} goals per method (box: quartiles)", fontsize=fontsize)
+    for ax, (xm, ym) in zip(axes[1:], pairs):
+        x, y = np.asarray(scores[xm], float), np.asarray(scores[ym], float)
+        ax.scatter(x, y, s=12, color=colours[ym], alpha=0.8)
+        hi = max(x.max(), y.max()) * 1.05
+        lo = min(x.min(), y.min(), 0.0)
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+        ax.set_xlim(lo, hi), ax.set_ylim(lo, hi)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{xm} [deg]", fontsize=fontsize)
+        ax.set_ylabel(f"{ym} [deg]", fontsize=fontsize)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{ym} below {xm} on {np.mean(y < x) * 100:.0f} % of goals", fontsize=fontsize)
+    fig.suptitle(title, fontsize=fontsize + 1)
+    fig.tight_layout()
+    return _save(fig, path)
