@@ -173,7 +173,7 @@ def test_random_goals_scores_methods_against_the_teacher(tmp_path, monkeypatch):
     import jax
 
     from jaxhybrid import hybrid, progress as progress_
-    from jaxhybrid.paper import experiment, random_goals as rg
+    from jaxhybrid.paper import experiment
 
     lines = []
     res = experiment.run_random_goals(RANDOM_TINY, tmp_path, num_goals=3, seed=1, progress=lines.append, goal_batch=2,
