@@ -241,3 +241,156 @@ def test_bad_pose_inputs_name_the_field():
         pose_ik.make_pose_ik_params(orientation_weight=-1.0)
     with pytest.raises(InvalidInputError, match="num_power_iter"):
         pose_ik.PoseIKConfig(num_power_iter=0)
+
+
+# ---------------------------------------------------------------- pose_ik_increments (the cost's IK steps)
+
+
+def _pass_residuals(pkin, q_prev, path, quats):
+    """The pass's closed-loop residuals at its own states, recomputed independently (fk_pose, quat_error)."""
+    pos, quat = jax.vmap(pkin.fk_pose)(q_prev)
+    return path[1:] - pos, qt.quat_error(quats[1:], quat)
+
+
+def _increments_of_pass(pkin, q0, path, quats, theta, ns, phase, dt, params, config):
+    res = pose_ik.pose_ik_pass(pkin, q0, path, quats, theta, ns, phase, dt, params, config)
+    q_prev = res.q[:-1]
+    r_pos, r_rot = _pass_residuals(pkin, q_prev, path, quats)
+    v = jax.vmap(ns.velocity, in_axes=(None, 0, 0))(theta, phase[1:], q_prev)
+    dq, sigma = pose_ik.pose_ik_increments(pkin, q_prev, r_pos, r_rot, v, dt, params)
+    return res, dq, sigma
+
+
+def test_increments_reproduce_the_pass(x64):
+    """States and residuals of a pose_ik_pass trajectory give back the pass's own increments q[n] - q[n-1]."""
+    robot, _, pkin, q0, path, quats, phase, dt = _coman_problem()
+    ns = PostureAttractor(robot.num_dofs, 1.0, tuple(robot.q_start))
+    theta = jnp.full(robot.num_dofs, 0.05)
+    res, dq, sigma = jax.jit(lambda th: _increments_of_pass(pkin, q0, path, quats, th, ns, phase, dt,
+                                                            pose_ik.make_pose_ik_params(), pose_ik.PoseIKConfig()))(theta)
+    assert float(res.max_damping) == 0.0 and float(jnp.min(sigma)) > 0.04  # no damping along this path
+    np.testing.assert_allclose(dq, jnp.diff(res.q, axis=0), rtol=0, atol=1e-9)
+
+
+def test_increments_reproduce_the_pass_near_a_singularity(x64):
+    """The Sawyer with its elbow stretched (right_j3 = 0): sigma_min 0.028-0.035 < epsilon, damped at every step."""
+    robot = sawyer_robot()
+    pkin = pose_kinematics(robot)
+    q0 = np.array(robot.q_start, dtype=float)
+    q0[3] = 0.0
+    q0 = jnp.asarray(q0)
+    num_steps = 120
+    p0, quat0 = pkin.fk_pose(q0)
+    path = jnp.asarray(ik.straight_path(np.asarray(p0), np.asarray(p0) + np.array([0.03, -0.02, 0.03]), num_steps))
+    s = jnp.linspace(0.0, 1.0, num_steps)[:, None]
+    quats = qt.quat_multiply(qt.quat_exp(s * jnp.array([0.1, 0.15, -0.1])[None]), quat0[None])
+    phase, dt = jnp.exp(-4.0 * s[:, 0]), 7.0 / (num_steps - 1)
+    ns = ConstantVelocity(robot.num_dofs)
+    theta = jnp.asarray(np.random.default_rng(0).normal(scale=0.1, size=robot.num_dofs))
+    params = pose_ik.make_pose_ik_params()
+    run = jax.jit(lambda th, config: _increments_of_pass(pkin, q0, path, quats, th, ns, phase, dt, params, config),
+                  static_argnums=1)
+    # a pass whose sigma estimate has converged (30 warm-started iterations a step): the same steps
+    res, dq, sigma = run(theta, pose_ik.PoseIKConfig(num_power_iter=30))
+    assert float(res.max_damping) > 0.03 and float(jnp.max(sigma)) < 0.04
+    np.testing.assert_allclose(dq, jnp.diff(res.q, axis=0), rtol=0, atol=1e-9)  # measured 2e-15
+    # the default pass (1 warm-started iteration a step) lags behind the exact sigma, so its damping does
+    res1, dq1, _ = run(theta, pose_ik.PoseIKConfig())
+    rel = float(jnp.max(jnp.linalg.norm(dq1 - jnp.diff(res1.q, axis=0), axis=-1)
+                        / jnp.linalg.norm(jnp.diff(res1.q, axis=0), axis=-1)))
+    assert rel < 2e-2, rel  # measured 7.5e-3 (relative step difference)
+
+
+def test_increments_at_zero_orientation_weight_equal_position_only(x64):
+    robot = coman()
+    kin, pkin = robot.chain(), pose_kinematics(robot)
+    rng = np.random.default_rng(5)
+    q = jnp.asarray(robot.random_q(rng, 64))
+    dxi = jnp.asarray(rng.normal(scale=0.01, size=(64, 3)))
+    r_rot = jnp.asarray(rng.normal(scale=0.3, size=(64, 3)))  # ignored at w = 0
+    v = jnp.asarray(rng.normal(scale=0.2, size=(64, robot.num_dofs)))
+
+    def both(q, dxi, r_rot, v):
+        ref = ik.ik_increments(kin, q, dxi, v, 0.05, ik.make_ik_params(singular_threshold=0.1))
+        got = pose_ik.pose_ik_increments(pkin, q, dxi, r_rot, v, 0.05,
+                                         pose_ik.make_pose_ik_params(singular_threshold=0.1, orientation_weight=0.0))
+        return ref, got
+
+    (dq_ref, sig_ref), (dq, sig) = jax.jit(both)(q, dxi, r_rot, v)
+    assert float(jnp.min(sig_ref)) < 0.1 < float(jnp.max(sig_ref))  # damped and undamped states both met
+    np.testing.assert_allclose(dq, dq_ref, rtol=0, atol=1e-10)
+    # sigma: exact where the damping depends on it; above it an upper bound (Rayleigh quotient, cold start)
+    damped = np.asarray(sig_ref) < 0.1
+    np.testing.assert_allclose(np.asarray(sig)[damped], np.asarray(sig_ref)[damped], rtol=1e-8)
+    assert np.all(np.asarray(sig) >= np.asarray(sig_ref) * (1 - 1e-9))
+
+
+def test_increments_against_numpy_dls_and_under_vmap_and_grad(x64):
+    """One step per state against the NumPy formula (MuJoCo C Jacobian, eigvalsh, explicit inverse)."""
+    robot = sawyer_robot()
+    pkin = pose_kinematics(robot)
+    rng = np.random.default_rng(7)
+    num, dt = 40, 0.02
+    q = robot.random_q(rng, num)
+    r_pos, r_rot = rng.normal(scale=0.01, size=(num, 3)), rng.normal(scale=0.05, size=(num, 3))
+    v = rng.normal(scale=0.3, size=(num, robot.num_dofs))
+    params = pose_ik.make_pose_ik_params(singular_threshold=0.1)  # damping acts at a good share of them
+    w, eps, lam_max = 0.5, 0.1, 0.05
+
+    def f(q, r_pos, r_rot, v):
+        return pose_ik.pose_ik_increments(pkin, q, r_pos, r_rot, v, dt, params)
+
+    def loss(q, r_pos, r_rot, v):
+        return jnp.sum(f(q, r_pos, r_rot, v)[0] ** 2)
+
+    args = tuple(jnp.asarray(a) for a in (q, r_pos, r_rot, v))
+    dq, sigma = jax.jit(f)(*args)
+    damped = 0
+    for k in range(num):
+        _, _, jac = reference_pose_and_jacobian(robot, q[k])
+        jac = jac.copy()
+        jac[3:] *= w
+        sig = np.sqrt(np.linalg.eigvalsh(jac @ jac.T)[0])
+        lam2 = (1 - (sig / eps) ** 2) * lam_max**2 if sig < eps else 0.0
+        damped += lam2 > 0
+        pinv = jac.T @ np.linalg.inv(jac @ jac.T + lam2 * np.eye(6))
+        r = np.concatenate([r_pos[k], w * r_rot[k]])
+        ref = pinv @ r + (np.eye(robot.num_dofs) - pinv @ jac) @ v[k] * dt
+        np.testing.assert_allclose(dq[k], ref, rtol=0, atol=1e-9)
+        if lam2 > 0:  # where the damping depends on it, the estimate is sigma_min; elsewhere an upper bound
+            np.testing.assert_allclose(sigma[k], sig, rtol=1e-6)
+        assert float(sigma[k]) >= sig * (1 - 1e-9)
+    assert 5 <= damped <= num - 5, damped
+    # vmap over a leading axis (rollouts, seeds, folds) gives the same numbers
+    few = tuple(x[:6] for x in args)
+    batched = jax.jit(jax.vmap(f))(*(x.reshape(2, 3, -1) for x in few))[0]
+    np.testing.assert_allclose(batched.reshape(6, -1), dq[:6], rtol=0, atol=1e-12)
+    # differentiable: the gradient in q against central differences (a damped and an undamped state)
+    pick = [int(np.argmin(np.asarray(sigma))), int(np.argmax(np.asarray(sigma)))]
+    sub = tuple(x[jnp.asarray(pick)] for x in args)
+    grad = jax.jit(jax.grad(loss))(*sub)
+    loss_jit = jax.jit(loss)
+    h = 1e-6
+    for i in (0, 3):
+        e = jnp.zeros_like(sub[0]).at[:, i].set(h)
+        fd_sum = (loss_jit(sub[0] + e, *sub[1:]) - loss_jit(sub[0] - e, *sub[1:])) / (2 * h)
+        np.testing.assert_allclose(jnp.sum(grad[:, i]), fd_sum, rtol=1e-5, atol=1e-10)
+    assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_increments_bad_input_names_the_field():
+    robot = sawyer_robot()
+    pkin = pose_kinematics(robot)
+    good = dict(q_prev=np.zeros((5, 7)), r_pos=np.zeros((5, 3)), r_rot=np.zeros((5, 3)), null_vel=np.zeros((5, 7)))
+    params = pose_ik.make_pose_ik_params()
+    for field, bad in (("q_prev", np.zeros((5, 6))), ("r_pos", np.zeros((4, 3))), ("r_rot", np.zeros((5, 4))),
+                       ("null_vel", np.zeros(7))):
+        args = {**good, field: bad}
+        with pytest.raises(InvalidInputError, match=f"^{field}: expected shape"):
+            pose_ik.pose_ik_increments(pkin, *args.values(), 0.1, params)
+    with pytest.raises(InvalidInputError, match="num_power_iter"):
+        pose_ik.pose_ik_increments(pkin, *good.values(), 0.1, params, num_power_iter=0)
+    arm = planar_arm(3)
+    with pytest.raises(InvalidInputError, match="at least 6 DoF"):
+        pose_ik.pose_ik_increments(pose_kinematics(arm), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+                                   np.zeros((2, 3)), 0.1, params)

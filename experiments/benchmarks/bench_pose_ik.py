@@ -2,9 +2,12 @@
 
 For each robot: H rollouts (default 32) x N steps (default 700) of ``pose_ik.pose_ik_pass_batch``
 (orientation goal, ``orientation_weight`` 0.5) and of ``ik.ik_pass_batch`` (position only) on the
-same path, ConstantVelocity null space, float32. Compile time (``lower().compile()``) is reported
-separately; the run time is the median of ``--runs`` runs after one warm-up run. The ratio
-pose / position per rollout-step is the issue's "within 2x" target.
+same path, ConstantVelocity null space, float32; and the cost's per-step increments of H x (N - 1)
+states (``pose_ik.pose_ik_increments`` against ``ik.ik_increments``, vmapped over the rollouts).
+Compile time (``lower().compile()``) is reported separately. After one warm-up call each, the four
+are called in turn ``--runs`` times (interleaved, so that the peers share the machine's load); each
+time is the median of its runs, as wall-clock and as process CPU time (which leaves out waiting for a
+core on a shared machine). The ratio pose / position per rollout-step is the issue's "within 2x" target.
 
     python experiments/benchmarks/bench_pose_ik.py --H 32 --steps 700 --runs 7
 """
@@ -34,13 +37,20 @@ from jaxhybrid.paper.coman import coman
 from jaxhybrid.pose_kinematics import pose_kinematics
 
 
-def _median_time(fn, runs: int) -> float:
-    times = []
+def _interleaved_times(fns, runs: int) -> list[dict]:
+    """Wall-clock and process CPU seconds of ``runs`` rounds, each round calling every fn once in turn.
+
+    Interleaving puts the peers under the same load; the process CPU time leaves out the time this
+    process waited for a core (the machine is shared), the wall-clock time does not.
+    """
+    times = [dict(wall=[], cpu=[]) for _ in fns]
     for _ in range(runs):
-        t = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+        for fn, t in zip(fns, times):
+            wall, cpu = time.perf_counter(), time.process_time()
+            jax.block_until_ready(fn())
+            t["cpu"].append(time.process_time() - cpu)
+            t["wall"].append(time.perf_counter() - wall)
+    return times
 
 
 def _problem(robot, pkin, num_steps: int):
@@ -72,24 +82,52 @@ def bench_robot(name, robot, num_rollouts, num_steps, runs):
         r = pose_ik.pose_ik_pass_batch(pkin, q0, path, quats, th, ns, phase, dt, pose_params)
         return r.final_error, r.final_angle_error
 
-    out = {}
-    for label, fn in (("position_only", position), ("pose_6d", pose)):
+    # the cost's per-step IK increments of H rollouts x (N - 1) states, vmapped over the rollouts
+    rng = np.random.default_rng(1)
+    q_states = jnp.asarray(q0 + 0.05 * rng.normal(size=(num_rollouts, num_steps - 1, robot.num_dofs)), jnp.float32)
+    r_states = jnp.asarray(1e-3 * rng.normal(size=(2, num_rollouts, num_steps - 1, 3)), jnp.float32)
+    v_states = jnp.asarray(0.05 * rng.normal(size=(num_rollouts, num_steps - 1, robot.num_dofs)), jnp.float32)
+
+    def position_increments(q, r, v):
+        return jax.vmap(lambda a, b, c: ik.ik_increments(kin, a, b, c, dt, ik_params))(q, r[0], v)
+
+    def pose_increments(q, r, v):
+        return jax.vmap(lambda a, b, c, d: pose_ik.pose_ik_increments(pkin, a, b, c, d, dt, pose_params))(q, r[0], r[1], v)
+
+    out, compiled = {}, {}
+    cases = (("position_only", position, (thetas,)), ("pose_6d", pose, (thetas,)),
+             ("position_increments", position_increments, (q_states, r_states, v_states)),
+             ("pose_increments", pose_increments, (q_states, r_states, v_states)))
+    for label, fn, args in cases:
         t = time.perf_counter()
-        compiled = jax.jit(fn).lower(thetas).compile()
-        compile_s = time.perf_counter() - t
-        jax.block_until_ready(compiled(thetas))  # warm-up
-        run_s = _median_time(lambda: compiled(thetas), runs)
-        res = compiled(thetas)
-        out[label] = dict(compile_s=compile_s, run_s=run_s,
-                          us_per_rollout_step=run_s / (num_rollouts * (num_steps - 1)) * 1e6,
-                          max_final_error_m=float(jnp.max(res[0] if isinstance(res, tuple) else res)))
-        if label == "pose_6d":
-            out[label]["max_final_angle_error_deg"] = float(np.degrees(jnp.max(res[1])))
-    out["ratio_pose_over_position"] = out["pose_6d"]["us_per_rollout_step"] / out["position_only"]["us_per_rollout_step"]
+        compiled[label] = jax.jit(fn).lower(*args).compile()
+        out[label] = dict(compile_s=time.perf_counter() - t)
+        jax.block_until_ready(compiled[label](*args))  # warm-up
+    times = _interleaved_times([lambda c=compiled[lab], a=args: c(*a) for lab, _, args in cases], runs)
+    per = num_rollouts * (num_steps - 1)
+    for (label, _, args), t in zip(cases, times):
+        out[label].update(run_s=float(np.median(t["wall"])), cpu_s=float(np.median(t["cpu"])),
+                          us_per_rollout_step=float(np.median(t["wall"])) / per * 1e6,
+                          cpu_us_per_rollout_step=float(np.median(t["cpu"])) / per * 1e6)
+    res = compiled["position_only"](thetas)
+    out["position_only"]["max_final_error_m"] = float(jnp.max(res))
+    res = compiled["pose_6d"](thetas)
+    out["pose_6d"]["max_final_error_m"] = float(jnp.max(res[0]))
+    out["pose_6d"]["max_final_angle_error_deg"] = float(np.degrees(jnp.max(res[1])))
+    ratio = lambda a, b, key: out[a][key] / out[b][key]  # noqa: E731
+    out["ratio_pose_over_position"] = ratio("pose_6d", "position_only", "us_per_rollout_step")
+    out["ratio_pose_over_position_cpu"] = ratio("pose_6d", "position_only", "cpu_us_per_rollout_step")
+    out["ratio_per_round_median"] = float(np.median(np.array(times[1]["wall"]) / np.array(times[0]["wall"])))
+    out["ratio_increments"] = ratio("pose_increments", "position_increments", "us_per_rollout_step")
+    out["ratio_increments_cpu"] = ratio("pose_increments", "position_increments", "cpu_us_per_rollout_step")
     out["num_dofs"] = robot.num_dofs
-    print(f"{name}: position {out['position_only']['us_per_rollout_step']:.3f} us, pose "
-          f"{out['pose_6d']['us_per_rollout_step']:.3f} us per rollout-step (ratio {out['ratio_pose_over_position']:.2f}); "
-          f"compile {out['position_only']['compile_s']:.1f} s / {out['pose_6d']['compile_s']:.1f} s", flush=True)
+    print(f"{name}: pass position {out['position_only']['us_per_rollout_step']:.3f} us, pose "
+          f"{out['pose_6d']['us_per_rollout_step']:.3f} us per rollout-step (ratio {out['ratio_pose_over_position']:.2f}, "
+          f"CPU time {out['ratio_pose_over_position_cpu']:.2f}, per round {out['ratio_per_round_median']:.2f}); "
+          f"increments {out['position_increments']['us_per_rollout_step']:.3f} / "
+          f"{out['pose_increments']['us_per_rollout_step']:.3f} us (ratio {out['ratio_increments']:.2f}, CPU time "
+          f"{out['ratio_increments_cpu']:.2f}); compile {out['position_only']['compile_s']:.1f} s / "
+          f"{out['pose_6d']['compile_s']:.1f} s; load {os.getloadavg()[0]:.1f}", flush=True)
     return out
 
 
