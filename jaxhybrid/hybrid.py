@@ -248,7 +248,7 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
 def mean_quat(quats, weights=None):
     """(4,) normalised (weighted) mean of unit quaternions (M, 4) after aligning each to the first
     one's hemisphere: the chordal mean, accurate for orientations a few tens of degrees apart."""
-    aligned = align_hemisphere(quats, quats[0])
+    aligned = align_hemisphere(quats, quats[:1])
     w = jnp.ones(quats.shape[:1], quats.dtype) if weights is None else jnp.asarray(weights, quats.dtype)
     total = jnp.sum(w[:, None] * aligned, axis=0)
     return total / jnp.linalg.norm(total)

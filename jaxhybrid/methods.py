@@ -121,6 +121,8 @@ class AdaptResult(NamedTuple):
         goal_angle_error: () angle (rad) between the final hand orientation and the goal's.
         path_angle_rms: () RMS angle (rad) between the executed and the adapted path orientations.
         goal_quat: (4,) the goal orientation used (wxyz).
+        trace_parts: (U, 3) the unweighted J_e, J_l, J_s of the current theta per update (``hybrid``;
+            ``None`` for methods that do not record them).
     """
 
     q: jax.Array
@@ -141,6 +143,7 @@ class AdaptResult(NamedTuple):
     goal_angle_error: Any = None
     path_angle_rms: Any = None
     goal_quat: Any = None
+    trace_parts: Any = None
 
 
 MethodFn = Callable[[MethodContext, hybrid.HybridModel, hybrid.HybridProblem, jax.Array], AdaptResult]
@@ -230,9 +233,10 @@ def hybrid_search(ctx: MethodContext, model, problem, key) -> AdaptResult:
     theta0 = _zeros(ctx, model)
     sparams = make_search_params(ctx.nullspace.num_params, c=s.c, sigma_eps=s.sigma_eps)
     sparams = jax.tree.map(lambda a: jnp.asarray(a, theta0.dtype), sparams)
-    cost = lambda th: hybrid.batch_cost(ctx.kin, model, problem, th, ctx.nullspace, ctx.params, ctx.config)  # noqa: E731
+    cost = lambda th: hybrid.batch_cost_parts(ctx.kin, model, problem, th, ctx.nullspace, ctx.params, ctx.config)  # noqa: E731
     theta, trace = run_search(key, cost, theta0, sparams, SearchConfig(s.num_rollouts, s.num_updates, s.weighting))
-    return _from_rollout(_rollout(ctx, model, problem, theta), problem, theta, trace.cost[0], trace.cost)
+    res = _from_rollout(_rollout(ctx, model, problem, theta), problem, theta, trace.cost[0], trace.cost)
+    return res._replace(trace_parts=trace.parts)
 
 
 @register_method("theta0")

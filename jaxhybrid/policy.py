@@ -467,7 +467,7 @@ class HybridPolicy:
 
             st = header["kin_static"]
             leaves = {k[len("kin."):]: v for k, v in arrays.items() if k.startswith("kin.")}
-            kin = ChainKinematics(**{k: jnp.asarray(v) for k, v in leaves.items()},
+            kin = ChainKinematics(**{k: np.asarray(v) for k, v in leaves.items()},  # as saved (float64 constants)
                                   joint_types=tuple(st["joint_types"]), joint_names=tuple(st["joint_names"]))
         else:
             raise InvalidInputError("robot", f"the {kinematics!r} backend needs the robot: load(path, robot=...)")
