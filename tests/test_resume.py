@@ -23,12 +23,13 @@ REPO = Path(__file__).resolve().parents[1]
 # caught mid-chunk), the whole run well under a minute on a warm cache
 TINY = ["task.num_steps=120", "task.goals=[[0.35,-0.2,0.2]]", "optimizer.num_runs=1", "optimizer.num_updates=75",
         "optimizer.chunk=25", "optimizer.num_rollouts=32", "gradient.enabled=false", "cmaes.enabled=false",
-        "figures=false", "quiet=true"]
+        "figures=false", "media=false", "quiet=true"]  # media: the video (test_render's) would add minutes per run
 
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
-    """A fresh compilation cache (``$JAXHYBRID_TEST_CACHE`` names a lasting one, for repeated local runs)."""
+    """The session's compilation cache (``$JAXHYBRID_TEST_CACHE``, set by conftest.py: a fresh folder per
+    session, or a lasting one named beforehand for repeated local runs)."""
     return os.environ.get("JAXHYBRID_TEST_CACHE") or tmp_path_factory.mktemp("jax_cache")
 
 
