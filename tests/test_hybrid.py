@@ -31,9 +31,18 @@ def setup():
     return robot, kin, teacher, demos, params, model, ns, problem
 
 
-def _numpy_cost(robot, model, problem, theta, params):
-    """Eq. 8-14 with MuJoCo C Jacobians and a NumPy pseudo-inverse, step by step."""
-    q = np.asarray(hybrid.evaluate_rollout(robot.chain(), model, problem, jnp.asarray(theta), nullspace.ConstantVelocity(robot.num_dofs), params).q, float)
+@pytest.fixture(scope="module")
+def rollout(setup):
+    """One rollout, ``rollout(problem, theta)``, compiled once for the module: the problem (goal, path,
+    start) is an argument, so every goal and theta of these tests runs the same program (called
+    eagerly, the 200-step scan and the ops around it compile again per call)."""
+    _, kin, _, _, params, model, ns, _ = setup
+    return jax.jit(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, ns, params))
+
+
+def _numpy_cost(robot, model, problem, theta, params, q):
+    """Eq. 8-14 with MuJoCo C Jacobians and a NumPy pseudo-inverse, step by step, along the rollout's joints ``q``."""
+    q = np.asarray(q, float)
     xi = np.asarray(problem.path, float)
     dt = float(model.joint.params.dt)
     prec = np.asarray(model.precisions, float)
@@ -51,11 +60,11 @@ def _numpy_cost(robot, model, problem, theta, params):
     return g[0] * je + g[1] * jl + g[2] * js, (je, jl, js), q
 
 
-def test_rollout_cost_matches_numpy_mujoco_reference(setup):
+def test_rollout_cost_matches_numpy_mujoco_reference(setup, rollout):
     robot, kin, _, _, params, model, ns, problem = setup
     theta = np.linspace(-0.02, 0.03, robot.num_dofs)
-    res = hybrid.evaluate_rollout(kin, model, problem, jnp.asarray(theta, jnp.float32), ns, params)
-    total, (je, jl, js), q = _numpy_cost(robot, model, problem, theta, params)
+    res = rollout(problem, jnp.asarray(theta, jnp.float32))
+    total, (je, jl, js), q = _numpy_cost(robot, model, problem, theta, params, res.q)
     np.testing.assert_allclose(float(res.cost.mismatch), je, rtol=2e-2)
     np.testing.assert_allclose(float(res.cost.limits), jl, rtol=1e-4)
     np.testing.assert_allclose(float(res.cost.smoothness), js, rtol=1e-3)
@@ -65,38 +74,40 @@ def test_rollout_cost_matches_numpy_mujoco_reference(setup):
     np.testing.assert_allclose(np.asarray(res.ee), ee, atol=5e-4)
 
 
-def test_jit_vmap_and_batch_cost_agree(setup):
+def test_jit_vmap_and_batch_cost_agree(setup, rollout):
     _, kin, _, _, params, model, ns, problem = setup
     thetas = jax.random.normal(jax.random.key(0), (3, ns.num_params)) * 0.02
-    # plain = one theta at a time, no vmap (jitted once: op-by-op eager dispatch of the 700-step scan only adds minutes)
-    one = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)
-    single = jnp.stack([one(th) for th in thetas])
+    # plain = one theta at a time, no vmap (the module's compiled rollout: op-by-op eager dispatch of the scan only adds minutes)
+    single = jnp.stack([rollout(problem, th).cost.total for th in thetas])
     jitted = jax.jit(jax.vmap(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(thetas)
     batch = jax.jit(lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params))(thetas)
     np.testing.assert_allclose(jitted, single, rtol=1e-4)
     np.testing.assert_allclose(batch, single, rtol=1e-3)
 
 
-def test_cost_is_finite_where_the_phase_vanishes(setup):
+def test_cost_is_finite_where_the_phase_vanishes(setup, rollout):
     _, kin, _, _, params, model, ns, problem = setup
     assert float(model.joint.phase[-1]) < 0.2
-    res = hybrid.evaluate_rollout(kin, model, problem, jnp.full(ns.num_params, 0.05), ns, params)
+    res = rollout(problem, jnp.full(ns.num_params, 0.05, jnp.float32))
     assert all(np.isfinite(float(v)) for v in res.cost)
     assert np.all(np.isfinite(np.asarray(model.precisions)))
 
 
-def test_many_goals_in_one_call_equal_the_loop(setup):
+def test_many_goals_in_one_call_equal_the_loop(setup, rollout):
     _, kin, _, _, params, model, ns, _ = setup
     goals = jnp.asarray(GOAL + np.array([[0.0, 0, 0], [0.02, 0.01, -0.01], [-0.02, 0.0, 0.02]]), jnp.float32)
-    theta = jnp.full(ns.num_params, 0.01)
+    theta = jnp.full(ns.num_params, 0.01, jnp.float32)
     f = lambda g: hybrid.evaluate_rollout(kin, model, hybrid.make_problem(model, g), theta, ns, params).cost.total  # noqa: E731
-    np.testing.assert_allclose(jax.jit(jax.vmap(f))(goals), jnp.stack([f(g) for g in goals]), rtol=1e-4)
+    # the loop: one goal per call, its problem built alone and run by the module's compiled rollout
+    problem_of = jax.jit(lambda g: hybrid.make_problem(model, g))
+    loop = jnp.stack([rollout(problem_of(g), theta).cost.total for g in goals])
+    np.testing.assert_allclose(jax.jit(jax.vmap(f))(goals), loop, rtol=1e-4)
 
 
-def test_gradient_matches_finite_differences(setup):
+def test_gradient_matches_finite_differences(setup, rollout):
     _, kin, _, _, params, model, ns, problem = setup
-    f = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total)
-    theta = jnp.full(ns.num_params, 0.02)
+    f = lambda th: rollout(problem, th).cost.total  # noqa: E731
+    theta = jnp.full(ns.num_params, 0.02, jnp.float32)  # not weakly typed: the compiled rollout is reused
     grad = np.asarray(jax.jit(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(theta))
     assert np.all(np.isfinite(grad))
     direction = np.array(jax.random.normal(jax.random.key(1), theta.shape))
@@ -106,22 +117,25 @@ def test_gradient_matches_finite_differences(setup):
     np.testing.assert_allclose(grad @ direction, fd, rtol=5e-2, atol=1e-3 * abs(float(f(theta))))
 
 
-def test_baseline_reaches_goal_and_search_lowers_cost(setup):
-    _, kin, _, _, params, model, ns, problem = setup
-    base = hybrid.baseline(kin, model, problem, ns, params)
+def test_baseline_reaches_goal_and_search_lowers_cost(setup, rollout):
+    _, kin, _, _, params, model, ns, _ = setup
+    # the README quick start's goal and search, written as there: the fixture is its model too, so
+    # the compiled search is shared with test_readme through the session's compilation cache
+    problem = hybrid.make_problem(model, jnp.array([0.35, -0.2, 0.2]))
+    base = jax.jit(lambda: hybrid.baseline(kin, model, problem, ns, params))()
     assert float(base.goal_error) < 1e-3
-    sparams = make_search_params(ns.num_params)
-    fn = lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params)  # noqa: E731
-    theta, trace = jax.jit(lambda k: run_search(k, fn, jnp.zeros(ns.num_params), sparams, SearchConfig(16, 40)))(jax.random.key(0))
+    cost = lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params)  # noqa: E731
+    theta, trace = jax.jit(lambda k: run_search(k, cost, jnp.zeros(10), make_search_params(10),
+                                                SearchConfig(32, 100)))(jax.random.key(0))
     assert float(trace.cost[-1]) < float(trace.cost[0])
-    res = hybrid.evaluate_rollout(kin, model, problem, theta, ns, params)
+    res = rollout(problem, theta)
     assert float(res.ik_goal_error) < 1e-3
 
 
-def test_unreachable_goal_runs_and_is_reported(setup):
+def test_unreachable_goal_runs_and_is_reported(setup, rollout):
     _, kin, _, _, params, model, ns, _ = setup
     far = hybrid.make_problem(model, jnp.array([1.5, -0.2, 0.2]))
-    res = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, far, th, ns, params))(jnp.zeros(ns.num_params))
+    res = rollout(far, jnp.zeros(ns.num_params))
     assert np.isfinite(float(res.cost.total))
     assert float(res.ik_goal_error) > 0.5
     assert np.isfinite(float(res.min_sigma))

@@ -70,8 +70,9 @@ def test_coman_reaches_paper_goals_within_limits(robot, goal_index):
     n = 700
     path = _path(robot, COMAN_GOALS[goal_index], n)
     nsp = PostureAttractor(10, 2.0, tuple(robot.q_start))  # keeps the redundancy near q_start
-    res = jax.jit(lambda th: ik.ik_pass(robot.chain(), robot.q_start, path, th, nsp, np.linspace(1, 0, n), 0.01,
-                                        ik.make_ik_params()))(jnp.zeros(10))
+    # the path is an argument, not a constant: both goals run one compiled program (the session's cache)
+    res = jax.jit(lambda th, p: ik.ik_pass(robot.chain(), robot.q_start, p, th, nsp, np.linspace(1, 0, n), 0.01,
+                                           ik.make_ik_params()))(jnp.zeros(10), jnp.asarray(path, jnp.float32))
     assert float(res.max_error) < 1e-3 and float(res.final_error) < 1e-3
     assert float(res.max_limit_violation) == 0.0
     assert np.all(np.asarray(res.q) >= robot.lower - 1e-6) and np.all(np.asarray(res.q) <= robot.upper + 1e-6)
