@@ -117,7 +117,9 @@ def test_bad_settings_fail_before_any_work(tmp_path, override, field):
         run_experiment(merge(merge(DEFAULTS, TINY), override), tmp_path, progress=lambda s: None)
 
 
-RANDOM_TINY = {"task": {"num_steps": 80}, "optimizer": {"num_updates": 2, "num_rollouts": 4, "chunk": 2}}
+# the same 120 steps as TINY (and test_resume's runs): the teacher's demos and the EM fit are the same
+# programs, compiled once for the session (tests/conftest.py's shared compilation cache)
+RANDOM_TINY = {"task": {"num_steps": 120}, "optimizer": {"num_updates": 2, "num_rollouts": 4, "chunk": 2}}
 #: the end-to-end test runs one baseline and the one searching method whose settings the run rewrites
 #: (each method's compile costs ~30-70 s on a loaded CPU; every method is run by test_policy/test_variants,
 #: and the default list is checked in test_random_goals_default_methods_and_keys)
