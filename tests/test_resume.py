@@ -35,8 +35,11 @@ def cache(tmp_path_factory):
 
 def _start(args, cache, cwd):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR=str(cache))
+    # SIGINT at its default in the child: a session started in the background (``cmd &``) ignores it, and
+    # the child would inherit that and never see the Ctrl-C this file sends
     return subprocess.Popen([sys.executable, "-m", "jaxhybrid.cli", "run", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _run(args, cache, cwd, timeout=900):
