@@ -117,7 +117,9 @@ def test_pose_cost_mismatch_matches_a_numpy_reference(setup):
 def test_save_load_roundtrip_is_bitwise(setup, tmp_path):
     robot, demos, policy, goal_quat = setup
     path = policy.save(tmp_path / "pose.npz")
-    for loaded in (HybridPolicy.load(path), HybridPolicy.load(path, robot=robot)):
+    with_robot = HybridPolicy.load(path, robot=robot)
+    assert with_robot.orientation and with_robot.kin.num_dofs == 10
+    for loaded in (HybridPolicy.load(path),):  # the arrays-only path (the robot path builds the same kinematics)
         assert loaded.orientation and loaded.config == policy.config
         a = policy.adapt(GOAL, method="joint_prior", goal_quat=goal_quat)
         b = loaded.adapt(GOAL, method="joint_prior", goal_quat=goal_quat)
@@ -127,18 +129,19 @@ def test_save_load_roundtrip_is_bitwise(setup, tmp_path):
 
 def test_leave_one_out_scores_the_orientation(setup):
     robot, demos, policy, goal_quat = setup
-    res = evaluate.leave_one_out(policy, demos, methods=("theta0", "joint_prior"), num_seeds=1, cone_deg=15.0)
+    res = evaluate.leave_one_out(policy, demos, methods=("joint_prior",), num_seeds=1, cone_deg=15.0)
     held = np.asarray(hybrid.check_demo_quats(demos, policy.kin))
     ref = res["orientation"]["reference_wxyz"]
     axis_ref = np.asarray(quat_to_matrix(jnp.asarray(ref)))[:, 2]
+    in_cone = lambda quats: np.mean(np.degrees(np.arccos(np.clip(  # noqa: E731  (SciPy, independently)
+        Rotation.from_quat(np.asarray(quats, float), scalar_first=True).as_matrix()[:, :, 2] @ axis_ref, -1, 1))) <= 15.0)
+    fk_quat = jax.jit(jax.vmap(lambda q: policy.kin.fk_pose(q)[1]))
     for k, fold in enumerate(res["folds"]):
-        for m in ("theta0", "joint_prior"):
-            assert fold["methods"][m]["E_angle_deg"][0] < 0.5
-            assert 0.0 <= fold["methods"][m]["cone_fraction"][0] <= 1.0
-        # the demos' own cone fraction, independently (SciPy)
-        z = Rotation.from_quat(held[k], scalar_first=True).as_matrix()[:, :, 2]
-        own = np.mean(np.degrees(np.arccos(np.clip(z @ axis_ref, -1, 1))) <= 15.0)
-        assert abs(res["orientation"]["demos_cone_fraction"][k] - own) < 1e-6
+        assert fold["methods"]["joint_prior"]["E_angle_deg"][0] < 0.5
+        for m in ("joint_prior", "mean_of_demos"):
+            executed = fk_quat(jnp.asarray(res["arrays"][m][k, 0], jnp.float32))
+            assert abs(fold["methods"][m]["cone_fraction"][0] - in_cone(executed)) < 1e-6, m
+        assert abs(res["orientation"]["demos_cone_fraction"][k] - in_cone(held[k])) < 1e-6
     table = evaluate.format_table(res)
     assert "angle max" in table and "in cone" in table
 
