@@ -651,12 +651,7 @@ def batch_cost(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Arra
 
     Non-finite costs (never expected; a guard) become ``+inf`` so the search gives them no weight.
     """
-    ik = task_ik_pass_batch(kin, model, problem, thetas, nullspace, params, config)
-    res = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
-        kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config
-    )
-    total = res.cost.total
-    return jnp.where(jnp.isfinite(total), total, jnp.inf)
+    return batch_cost_parts(kin, model, problem, thetas, nullspace, params, config).total
 
 
 def batch_cost_parts(kin, model: HybridModel, problem: HybridProblem, thetas: jax.Array, nullspace,
