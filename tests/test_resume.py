@@ -35,11 +35,13 @@ def cache(tmp_path_factory):
 
 def _start(args, cache, cwd):
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR=str(cache))
-    # SIGINT at its default in the child: a session started in the background (``cmd &``) ignores it, and
-    # the child would inherit that and never see the Ctrl-C this file sends
-    return subprocess.Popen([sys.executable, "-m", "jaxhybrid.cli", "run", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # Python's own Ctrl-C handler in the child: a session started in the background (``cmd &``) ignores
+    # SIGINT, and the child would inherit that and never see the Ctrl-C this file sends. Installed by the
+    # child itself, not by a preexec_fn: that would fork this (multithreaded, JAX-importing) process.
+    boot = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "sys.argv[0] = 'jaxhybrid'; runpy.run_module('jaxhybrid.cli', run_name='__main__', alter_sys=True)")
+    return subprocess.Popen([sys.executable, "-c", boot, "run", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _run(args, cache, cwd, timeout=900):
