@@ -370,12 +370,14 @@ def test_increments_against_numpy_dls_and_under_vmap_and_grad(x64):
     # and an undamped state
     pick = [int(np.argmin(np.asarray(sigma))), int(np.argmax(np.asarray(sigma)))]
     sub = tuple(x[jnp.asarray(pick)] for x in args)
-    loss_jit = jax.jit(loss)
+    # one compiled jvp (a 70 s float64 compile) for both directions: the direction and the states are
+    # arguments; its primal output is the loss itself, so the differences need no second program
+    loss_and_deriv = jax.jit(lambda q, e, *rest: jax.jvp(lambda x: loss(x, *rest), (q,), (e,)))
     h = 1e-6
     for i in (0, 3):
         e = jnp.zeros_like(sub[0]).at[:, i].set(1.0)
-        _, deriv = jax.jit(lambda q, e: jax.jvp(lambda x: loss(x, *sub[1:]), (q,), (e,)))(sub[0], e)
-        fd = (loss_jit(sub[0] + h * e, *sub[1:]) - loss_jit(sub[0] - h * e, *sub[1:])) / (2 * h)
+        _, deriv = loss_and_deriv(sub[0], e, *sub[1:])
+        fd = (loss_and_deriv(sub[0] + h * e, e, *sub[1:])[0] - loss_and_deriv(sub[0] - h * e, e, *sub[1:])[0]) / (2 * h)
         assert np.isfinite(float(deriv))
         np.testing.assert_allclose(deriv, fd, rtol=1e-5, atol=1e-10)
 
