@@ -157,7 +157,26 @@ def make_policy(cfg: dict, robot, demos):
     return HybridPolicy.fit(demos, robot, tau=cfg["task"]["tau"], q_start=start, nullspace=ns["kind"],
                             num_basis=int(ns["num_basis"]), attractor_gain=float(ns["gain"]),
                             kinematics=cfg["kinematics"], params=params, config=hconfig, settings=settings,
-                            orientation=orientation)
+                            orientation=orientation, cone=_cone_setting(task))
+
+
+def _cone_setting(task: dict):
+    """The :class:`~jaxhybrid.axis_cone.AxisCone` of ``task.cone_*`` (None without ``task.cone_deg``)."""
+    if task.get("cone_deg") is None:
+        if task.get("cone_flag") is not None:
+            raise InvalidInputError("task.cone_flag", "given, but task.cone_deg is null (set the cone's half-angle)")
+        return None
+    from jaxhybrid.axis_cone import AxisCone
+
+    if not task.get("orientation", False):
+        raise InvalidInputError("task.cone_deg", "an axis-cone constraint needs a full-pose task (set task.orientation=true)")
+    names = {"cone_deg": "task.cone_deg", "axis": "task.cone_axis", "flag": "task.cone_flag",
+             "smoothing": "task.cone_smoothing", "margin_deg": "task.cone_margin_deg"}
+    try:
+        return AxisCone(flag=task.get("cone_flag"), cone_deg=task["cone_deg"], axis=task.get("cone_axis", 2),
+                        smoothing=task.get("cone_smoothing", 0.02), margin_deg=task.get("cone_margin_deg", 1.0))
+    except InvalidInputError as exc:
+        raise InvalidInputError(names[exc.field.split(".", 1)[1]], str(exc).split(": ", 1)[-1]) from None
 
 
 def goal_quats(cfg: dict, num_goals: int):

@@ -68,6 +68,14 @@ class TaskConfig:
     goal_quat_order: Optional[str] = None  # wxyz | xyzw: required with goal_quats (never guessed)
     goal_angle_tolerance_deg: float = 0.5  # a goal counts as reached within this angle (and cost.goal_tolerance)
     orientation_chart: str = "start"  # orientation DMP coordinates: start (one chart at the demos' start) | goal
+    # an axis-cone constraint on the adapted pose path (jaxhybrid.axis_cone): keep hand axis ``cone_axis``
+    # (0 x, 1 y, 2 z) within ``cone_deg`` of its direction at the demos' start, where the demos' flag
+    # ``cone_flag`` says it held (null flag: everywhere); cone_deg null: no constraint
+    cone_deg: Optional[float] = None
+    cone_flag: Optional[str] = None
+    cone_axis: int = 2
+    cone_smoothing: float = 0.02  # std of the Gaussian smoothing the flagged fraction, fraction of the duration
+    cone_margin_deg: float = 1.0  # the path is held this far inside the cone (room for the IK's tracking error)
 
 
 @dataclass

@@ -94,8 +94,18 @@ def fit_folds(policy, demos):
     fit = jax.jit(jax.vmap(
         lambda c, j, q, x, qu, q0: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper,
                                                            policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
-    return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts, jnp.asarray(quats, dtype),
-               quat_starts)
+    models, infos = fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts,
+                        jnp.asarray(quats, dtype), quat_starts)
+    cone = getattr(policy, "cone", None)
+    if cone is not None:  # each fold's constraint from its own training demos (eager: flags and a mean)
+        from jaxhybrid.axis_cone import fit_cone
+
+        m = quats.shape[0]
+        flags = getattr(demos, "flags", None) or {}
+        per = [fit_cone(cone, quats[k], {n: np.asarray(f)[[j for j in range(m) if j != k]] for n, f in flags.items()},
+                        dtype=dtype) for k in range(m)]
+        models = models._replace(cone=jax.tree.map(lambda *a: jnp.stack(a), *per))
+    return models, infos
 
 
 def _rms_deg(a, b):

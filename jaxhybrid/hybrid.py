@@ -30,7 +30,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxhybrid import axis_cone as _axis_cone
 from jaxhybrid import costs as _costs
+from jaxhybrid.axis_cone import AxisCone, ConeModel
 from jaxhybrid.dmp import AffineRollout, affine_rollout, apply_affine, endpoint_goal, make_dmp_params
 from jaxhybrid._validate import positive, scalar
 from jaxhybrid.errors import InvalidInputError
@@ -158,6 +160,7 @@ class HybridModel(NamedTuple):
     rot_start_mean: jax.Array | None = None  # (3,) mean start orientation coordinates (lifted, qdmp) of the demos
     rot_goal_mean: jax.Array | None = None  # (3,) mean goal orientation coordinates (zero in the goal chart)
     quat_center: jax.Array | None = None  # (4,) centre of the fixed orientation chart (chart "start")
+    cone: ConeModel | None = None  # axis-cone constraint on the pose path (:mod:`jaxhybrid.axis_cone`)
 
 
 class HybridProblem(NamedTuple):
@@ -326,7 +329,8 @@ def _check_demo_values(field_name: str, arr: np.ndarray, names: tuple) -> None:
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),
               params: HybridParams | None = None, dmp_kwargs=None,
-              pad_demos: bool = True, orientation: bool = False) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+              pad_demos: bool = True, orientation: bool = False,
+              cone: AxisCone | None = None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Fit both probabilistic DMPs and precompute what no rollout changes (eager, validated).
 
     Arrays keep the default float dtype (float64 when ``jax_enable_x64`` is on). Most users want
@@ -348,13 +352,21 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
         orientation: a full-pose model: ``demos.quats`` (M, N, 4, wxyz) are fitted jointly with the
             positions by one GMM (:mod:`jaxhybrid.qdmp`); ``kin`` must then be a
             :class:`~jaxhybrid.pose_kinematics.PoseKinematics` of at least 6 DoF.
+        cone: an axis-cone constraint on the adapted pose path (full-pose models only), active
+            where the demonstrators flagged it (:mod:`jaxhybrid.axis_cone`).
 
     Returns:
         The model and the EM diagnostics of the Cartesian and the joint GMM.
     """
     params = params or make_hybrid_params()
     time, cart, joints = check_demo_arrays(demos, robot)
+    if cone is not None and not isinstance(cone, AxisCone):
+        raise InvalidInputError("cone", f"must be a jaxhybrid.axis_cone.AxisCone or None, got {type(cone).__name__}")
+    if cone is not None and not orientation:
+        raise InvalidInputError("cone", "an axis-cone constraint needs a full-pose task (orientation=True)")
     quats = check_demo_quats(demos, kin) if orientation else None
+    cone_model = None if cone is None else _axis_cone.fit_cone(cone, quats, getattr(demos, "flags", None),
+                                                               dtype=_default_dtype())
     dt = float(np.median(np.diff(time, axis=-1)))
     if not np.isfinite(tau) or tau <= 0:
         raise InvalidInputError("tau", f"must be positive, got {tau}")
@@ -406,6 +418,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
                       jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0,
                       pose_data=None if quats is None else cart_data, quat_center=center)
+    model = model._replace(cone=cone_model)
     for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
@@ -510,7 +523,7 @@ def make_problem(model: HybridModel, goal: jax.Array, config: HybridConfig = Hyb
     start6 = jnp.concatenate([x0, y0])
     goal6 = jnp.concatenate([goal, yg])
     path6 = _towards(model.cart_affine, start6, goal6, config.exact_endpoint)
-    quat = quat_multiply(quat_exp(path6[:, 3:]), center)
+    quat = _axis_cone.apply(model.cone, quat_multiply(quat_exp(path6[:, 3:]), center))
     return HybridProblem(goal=goal, path=path6[:, :3], q_start=q0, goal_quat=g_quat, quat=quat)
 
 

@@ -33,6 +33,7 @@ import numpy as np
 
 from jaxhybrid import hybrid, methods as _methods
 from jaxhybrid import nullspace as _ns
+from jaxhybrid.axis_cone import AxisCone, ConeModel
 from jaxhybrid.demo_files import atomic_write
 from jaxhybrid.demos import DUPLICATE_RTOL, find_duplicate_demos
 from jaxhybrid.errors import DataWarning, GoalNotReachedWarning, InvalidInputError, JaxHybridError, UnknownNameError
@@ -122,6 +123,7 @@ class HybridPolicy:
     kinematics: str = "chain"
     info: dict = dataclasses.field(default_factory=dict)
     nullspace_spec: dict = dataclasses.field(default_factory=dict)
+    cone: AxisCone | None = None  # axis-cone constraint on the pose path (static settings; its arrays: model.cone)
     _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ fit
@@ -132,7 +134,7 @@ class HybridPolicy:
             em: EMConfig = EMConfig(max_iter=300, tol=1e-3), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
             dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL, orientation: bool = False,
-            orientation_weight: float | None = None) -> "HybridPolicy":
+            orientation_weight: float | None = None, cone: AxisCone | None = None) -> "HybridPolicy":
         """Fit both probabilistic DMPs on ``demos`` for ``robot`` (eager; validated before any compile).
 
         Args:
@@ -155,6 +157,9 @@ class HybridPolicy:
                 and the IK is the 6-D one (:mod:`jaxhybrid.pose_ik`; chain backend, >= 6 DoF).
             orientation_weight: m/rad weight of the orientation rows of the 6-D IK (default
                 :data:`jaxhybrid.hybrid.DEFAULT_ORIENTATION_WEIGHT`); only with ``orientation``.
+            cone: an :class:`~jaxhybrid.axis_cone.AxisCone` constraint on the adapted pose path
+                (e.g. "upright within 15 degrees where the demonstrators flagged it"); only with
+                ``orientation``. Every method then tracks the constrained path.
 
         Warns:
             DataWarning: fk(q_start) more than 1 cm from the demos' Cartesian start; durations that
@@ -243,7 +248,8 @@ class HybridPolicy:
         from jaxhybrid.gmm import warn_if_degenerate
 
         model, (cart_info, joint_info) = hybrid.fit_model(demos, robot, kin, q_start=q0, tau=float(tau), config=config,
-                                                          params=params, dmp_kwargs=dmp_kwargs, orientation=orientation)
+                                                          params=params, dmp_kwargs=dmp_kwargs, orientation=orientation,
+                                                          cone=cone)
         for what, inf in (("Cartesian GMM", cart_info), ("joint GMM", joint_info)):
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -261,8 +267,11 @@ class HybridPolicy:
             "em": {name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter)}
                    for name, i in (("cartesian", cart_info), ("joint", joint_info))},
         }
+        if cone is not None:
+            info["cone"] = {**dataclasses.asdict(cone), "direction": np.asarray(model.cone.direction).tolist(),
+                            "active_fraction": float(np.mean(np.asarray(model.cone.weight) >= 1.0))}
         return cls(model=model, kin=kin, robot=robot, nullspace=ns, params=params, config=config, settings=settings,
-                   kinematics=kinematics, info=info, nullspace_spec=ns_spec)
+                   kinematics=kinematics, info=info, nullspace_spec=ns_spec, cone=cone)
 
     # ------------------------------------------------------------------ adapt
 
@@ -401,7 +410,7 @@ class HybridPolicy:
             "format": FORMAT, "version": FORMAT_VERSION,
             "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
                        "num_dofs": self.num_dofs, "num_components": int(self.config.num_components),
-                       "orientation": self.orientation},
+                       "orientation": self.orientation, "cone": self.cone is not None},
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
                        "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance,
@@ -412,6 +421,7 @@ class HybridPolicy:
             "kin_static": {"joint_types": list(getattr(chain, "joint_types", ())),
                            "joint_names": list(getattr(chain, "joint_names", ()))},
             "ee_rot": np.asarray(self.kin.ee_rot).tolist() if self.orientation else None,
+            "cone": None if self.cone is None else dataclasses.asdict(self.cone),
             "robot": None if self.robot is None else {"name": self.robot.name, "ee": self.robot.ee_name,
                                                       "joint_names": list(self.robot.joint_names)},
             "info": self.info,
@@ -452,6 +462,13 @@ class HybridPolicy:
                                      orientation_chart=c.get("orientation_chart", "start"))
         sh = header["shapes"]
         template_model = _model_template(sh, config)
+        cone = None if header.get("cone") is None else AxisCone(**header["cone"])
+        if sh.get("cone"):
+            spec = jax.ShapeDtypeStruct
+            dt = template_model.q_start.dtype
+            template_model = template_model._replace(cone=ConeModel(
+                weight=spec((sh["num_steps"],), dt), direction=spec((3,), dt), body_axis=spec((3,), dt),
+                half_angle=spec((), dt)))
         model = _unflatten(template_model, arrays, "model", path)
         with_weight = "params.orientation_weight" in arrays
         params = _unflatten(hybrid.make_hybrid_params(orientation_weight=1.0 if with_weight else None), arrays, "params",
@@ -481,7 +498,7 @@ class HybridPolicy:
                                 q_preferred=ns["q_preferred"])
         return cls(model=model, kin=kin, robot=robot, nullspace=nspace, params=params, config=config,
                    settings=_methods.MethodSettings(**header["settings"]), kinematics=kinematics,
-                   info=header["info"], nullspace_spec=ns)
+                   info=header["info"], nullspace_spec=ns, cone=cone)
 
 
 def _pose_kinematics(robot, chain):
