@@ -46,6 +46,8 @@ from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 from jaxhybrid.methods import AdaptResult, MethodContext, MethodSettings, get_method, register_method, registered_methods
 from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
 from jaxhybrid.policy import DataWarning, HybridPolicy, make_kinematics, make_nullspace
+from jaxhybrid import axis_cone  # noqa: E402,F401
+from jaxhybrid.axis_cone import AxisCone
 from jaxhybrid import variants  # noqa: E402,F401  (registers hybrid_residual, issue 9)
 from jaxhybrid.robot import Robot, load_robot, planar_arm
 from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
@@ -58,7 +60,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DemoSource", "datasets", "evaluate", "leave_one_out", "load_demos", "save_hdf5",
-    "AdaptResult", "DataWarning", "EmptyComponentWarning", "GoalNotReachedWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
+    "AdaptResult", "AxisCone", "axis_cone", "DataWarning", "EmptyComponentWarning", "GoalNotReachedWarning", "HybridPolicy", "MethodContext", "MethodSettings", "get_method", "make_kinematics",
     "make_nullspace", "register_method", "registered_methods", "ReferenceTracking",
     "COMAN_GOALS", "COMAN_Q_START", "AffineRollout", "ConstantVelocity", "CostParts", "DMPParams", "Demonstrations", "EMConfig",
     "EMInfo", "GMM", "GMRResult", "HybridConfig", "HybridModel", "HybridParams", "HybridProblem", "IKParams",
