@@ -592,7 +592,8 @@ def find_duplicate_demos(demos: Demonstrations, rtol: float = DUPLICATE_RTOL) ->
 
 
 def save_npz(demos: Demonstrations, path) -> Path:
-    """Write demonstrations to ``path`` (keys ``time``, ``cartesian``, ``joints``, ``names``, ``durations``).
+    """Write demonstrations to ``path`` (keys ``time``, ``cartesian``, ``joints``, ``names``, ``durations``;
+    ``quats_wxyz`` and ``flag.<name>`` when the demos carry orientations and flags).
 
     ``.npz`` is appended when missing. The write is atomic. Returns the path written.
     """
@@ -605,6 +606,10 @@ def save_npz(demos: Demonstrations, path) -> Path:
         arrays["names"] = np.array([str(n) for n in names], dtype=str)
     if getattr(demos, "durations", None) is not None:
         arrays["durations"] = np.asarray(demos.durations, dtype=np.float64)
+    if getattr(demos, "quats", None) is not None:
+        arrays["quats_wxyz"] = np.asarray(demos.quats)  # the order is in the key: never guessed on reading
+    for name, f in (getattr(demos, "flags", None) or {}).items():
+        arrays[f"flag.{name}"] = np.asarray(f)
     with atomic_write(path) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
@@ -631,7 +636,10 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
     keys = set(data)
     if {"time", "cartesian", "joints"} <= keys:
         names = [str(n) for n in data["names"]] if "names" in keys else None
-        demos = make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps, names=names)
+        flags = {k[len("flag."):]: data[k] for k in sorted(keys) if k.startswith("flag.")} or None
+        quats = data.get("quats_wxyz")
+        demos = make_demonstrations(data["time"], data["cartesian"], data["joints"], num_steps, names=names,
+                                    quats=quats, quat_order=None if quats is None else "wxyz", flags=flags)
         if "durations" in keys:
             durations = as_finite_array("durations", data["durations"], shape=(demos.time.shape[0],))
             demos = demos._replace(durations=durations)

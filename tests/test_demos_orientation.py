@@ -219,3 +219,18 @@ def test_coman_teacher_demos_carry_the_hand_orientation():
     assert _angle_deg(demos.quats[0, 0], demos.quats[0, -1]) > 5.0  # the hand turns: a real signal
     plain, _ = teacher_demos(robot, teacher, [0.25, -0.2, 0.15], 2, seed=1, orientation=False)
     assert plain.quats is None
+
+
+def test_npz_round_trip_keeps_orientations_and_flags(tmp_path):
+    from jaxhybrid.demos import load_npz, save_npz
+
+    demos, flags = _set()
+    d = make_demonstrations([x[0] for x in demos], [x[1] for x in demos], [x[2] for x in demos], 30,
+                            quats=[x[3].as_quat() for x in demos], quat_order="xyzw", flags={"held": flags})
+    back = load_npz(save_npz(d, tmp_path / "pose.npz"))
+    np.testing.assert_array_equal(back.quats, d.quats)
+    assert back.flags.keys() == {"held"}
+    np.testing.assert_array_equal(back.flags["held"], d.flags["held"])
+    np.testing.assert_array_equal(back.joints, d.joints)
+    plain = load_npz(save_npz(d._replace(quats=None, flags=None), tmp_path / "plain.npz"))
+    assert plain.quats is None and plain.flags is None
