@@ -167,3 +167,22 @@ def test_cone_bad_input_names_the_field(sawyer):
         cli._cone_setting({"orientation": True, "cone_deg": 15.0, "cone_axis": 5})
     assert cli._cone_setting({"orientation": True, "cone_deg": 10.0, "cone_flag": "upright"}) == \
         axis_cone.AxisCone(flag="upright", cone_deg=10.0)
+
+
+def test_command_line_settings_compose_into_the_constraint():
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from jaxhybrid import cli
+
+    cli._register()
+    root = Path(cli.__file__).resolve().parent / "configs"
+    with initialize_config_dir(config_dir=str(root), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("evaluate", overrides=[
+            "task.orientation=true", "task.cone_deg=12.5", "task.cone_flag=upright", "task.cone_margin_deg=0.5"]),
+            resolve=True)
+        plain = OmegaConf.to_container(compose("evaluate"), resolve=True)
+    assert cli._cone_setting(cfg["task"]) == axis_cone.AxisCone(flag="upright", cone_deg=12.5, margin_deg=0.5)
+    assert cli._cone_setting(plain["task"]) is None
