@@ -108,13 +108,18 @@ def test_gradient_matches_finite_differences(setup, rollout):
     _, kin, _, _, params, model, ns, problem = setup
     f = lambda th: rollout(problem, th).cost.total  # noqa: E731
     theta = jnp.full(ns.num_params, 0.02, jnp.float32)  # not weakly typed: the compiled rollout is reused
-    grad = np.asarray(jax.jit(jax.grad(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, params).cost.total))(theta))
-    assert np.all(np.isfinite(grad))
     direction = np.array(jax.random.normal(jax.random.key(1), theta.shape))
     direction /= np.linalg.norm(direction)
+    assert np.all(direction != 0)  # so the derivative along it is finite iff every gradient entry is
+    # the derivative along the direction in forward mode (jvp): the number the check compares, a 2x
+    # smaller compile of the 200-step scan than jax.grad's (measured 60 s vs 120 s; reverse mode through
+    # the rollout is checked on the planar arm: test_methods_mjx, and the gradient method in test_policy)
+    _, deriv = jax.jit(lambda th, d: jax.jvp(lambda x: hybrid.evaluate_rollout(kin, model, problem, x, ns, params)
+                                             .cost.total, (th,), (d,)))(theta, jnp.asarray(direction, jnp.float32))
+    assert np.isfinite(float(deriv))
     h = 2e-3
     fd = (float(f(theta + h * direction)) - float(f(theta - h * direction))) / (2 * h)
-    np.testing.assert_allclose(grad @ direction, fd, rtol=5e-2, atol=1e-3 * abs(float(f(theta))))
+    np.testing.assert_allclose(float(deriv), fd, rtol=5e-2, atol=1e-3 * abs(float(f(theta))))
 
 
 def test_baseline_reaches_goal_and_search_lowers_cost(setup, rollout):
