@@ -35,8 +35,11 @@ def test_mjx_gradient_matches_finite_differences_and_chain(policies):
         grads = {}
         for name, pol in pols.items():
             assert pol.model.q_start.dtype == jnp.float64
-            fn = jax.jit(_cost_fn(pol, goal))
-            g = np.asarray(jax.grad(fn)(theta))
+            # one float64 compile per backend: the reverse-mode gradient and, at the shifted thetas, the
+            # costs of the central differences come from the same program
+            value_and_grad = jax.jit(jax.value_and_grad(_cost_fn(pol, goal)))
+            g = np.asarray(value_and_grad(theta)[1])
+            fn = lambda th: value_and_grad(th)[0]  # noqa: E731
             eps = 1e-6
             fd = np.array([(fn(theta + eps * e) - fn(theta - eps * e)) / (2 * eps) for e in np.eye(3)])
             np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)))
