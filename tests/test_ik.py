@@ -156,9 +156,12 @@ def test_gradient_wrt_theta_matches_finite_differences(robot):
             return jnp.sum(res.q_final**2) + res.max_error
 
         theta = 0.2 * jax.random.normal(jax.random.key(1), (nsp.num_params,), dtype=jnp.float64)
-        grad = jax.jit(jax.grad(loss))(theta)
+        # one compiled program (reverse mode) gives the gradient and, at the shifted thetas, the losses
+        # of the central differences (a separate jit(loss) was a second float64 compile)
+        value_and_grad = jax.jit(jax.value_and_grad(loss))
+        grad = value_and_grad(theta)[1]
         assert np.all(np.isfinite(grad))
-        f = jax.jit(loss)
+        f = lambda th: value_and_grad(th)[0]  # noqa: E731
         eps = 1e-6
         for i in range(0, nsp.num_params, 3):
             e = jnp.zeros_like(theta).at[i].set(eps)
