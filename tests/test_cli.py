@@ -26,6 +26,18 @@ def _jaxhybrid(args, cwd, timeout=600):
                           text=True, timeout=timeout)
 
 
+def _refused(args, capsys) -> tuple[int, str, str]:
+    """``jaxhybrid ARGS`` in this process (the console script's ``main``) for a command refused before hydra
+    starts (unknown command, misspelt key, a finished run's folder): exit status, stdout, stderr."""
+    from jaxhybrid import cli
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(list(args))
+    out, err = capsys.readouterr()
+    return exit_.value.code, out, err
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user")
@@ -65,20 +77,20 @@ def test_evaluate_leave_one_out_from_the_command_line(files):
     assert (out / "folds.csv").read_text().count("\n") == 1 + 3 * 4
 
 
-def test_bad_settings_name_the_setting(files):
+def test_bad_settings_name_the_setting(files, capsys):
     d, _ = files
     res = _jaxhybrid(["run", "optimizer.num_rollouts=abc"], cwd=d)
     assert res.returncode != 0 and "optimizer.num_rollouts" in res.stderr
-    res = _jaxhybrid(["run", "optimizer.c_typo=3"], cwd=d)
-    assert res.returncode != 0 and "c_typo" in res.stderr
+    rc, _, err = _refused(["run", "optimizer.c_typo=3"], capsys)  # refused before hydra: no process needed
+    assert rc != 0 and "c_typo" in err
     res = _jaxhybrid(["run", "robot=custom", "robot.path=/nonexistent/arm.xml", "robot.ee=ee", "demos=files",
                       "demos.path=x.npz", f"hydra.run.dir={d / 'bad'}"], cwd=d)
     assert res.returncode == 2 and "/nonexistent/arm.xml" in res.stderr
     assert "robot.path" in (d / "bad" / "error.txt").read_text()
     res = _jaxhybrid(["run", "seed=1.5"], cwd=d)
     assert res.returncode != 0 and "seed" in res.stderr
-    res = _jaxhybrid(["nope"], cwd=d)
-    assert res.returncode == 2 and "evaluate" in res.stdout
+    rc, out, _ = _refused(["nope"], capsys)
+    assert rc == 2 and "evaluate" in out
 
 
 def test_configs_are_inside_the_package():
@@ -91,14 +103,14 @@ def test_configs_are_inside_the_package():
 
 
 
-def test_a_finished_run_folder_is_not_rewritten(files):
+def test_a_finished_run_folder_is_not_rewritten(files, capsys):
     d, _ = files
     done = d / "done"
     (done / ".hydra").mkdir(parents=True)
     (done / "metrics.json").write_text("{}")
     (done / ".hydra" / "config.yaml").write_text("old: true\n")
-    res = _jaxhybrid(["run", f"hydra.run.dir={done}"], cwd=d)
-    assert res.returncode == 2 and "finished run" in res.stderr
+    rc, _, err = _refused(["run", f"hydra.run.dir={done}"], capsys)
+    assert rc == 2 and "finished run" in err
     assert (done / ".hydra" / "config.yaml").read_text() == "old: true\n"
 
 
@@ -128,10 +140,9 @@ def test_key_typo_gets_the_closest_key():
                              "task=striking", "quiet=true", "compile_cache=off", "seed=0"])
 
 
-def test_key_typo_on_the_command_line(files):
-    d, _ = files
-    res = _jaxhybrid(["run", "optimiser.c=3"], cwd=d, timeout=120)
-    assert res.returncode == 2 and "did you mean optimizer.c?" in res.stderr
+def test_key_typo_on_the_command_line(files, capsys):
+    rc, _, err = _refused(["run", "optimiser.c=3"], capsys)
+    assert rc == 2 and "did you mean optimizer.c?" in err
 
 
 def test_sweep_job_folder_is_a_hash_of_the_job_config():

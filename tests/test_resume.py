@@ -50,6 +50,17 @@ def _run(args, cache, cwd, timeout=900):
     return p.returncode, out, err
 
 
+def _refused(args, capsys) -> tuple[int, str]:
+    """``jaxhybrid run ARGS`` in this process, for a command refused before any work (the checks that
+    run ahead of hydra and JAX): its exit status and stderr, without a process start."""
+    from jaxhybrid import cli
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["run", *args])
+    return exit_.value.code, capsys.readouterr().err
+
+
 def _wait_for_chunk(proc, path: Path, chunk: int, timeout=900) -> None:
     """Poll until the checkpoint at ``path`` records ``chunk`` finished chunks."""
     t0 = time.perf_counter()
@@ -73,17 +84,31 @@ def _no_half_files(folder: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(cache, tmp_path_factory):
+def sweep(cache, tmp_path_factory):
+    """A finished two-job multirun (seeds 0 and 1) of TINY: the uninterrupted reference of the resume test
+    and the first pass of the sweep-rerun test (one process, so one start and one tracing of the programs)."""
     d = tmp_path_factory.mktemp("whole")
-    rc, out, err = _run([*TINY, f"hydra.run.dir={d / 'run'}"], cache, d)
+    rc, out, err = _run(["-m", *TINY, "seed=0,1", f"hydra.sweep.dir={d / 'sweep'}"], cache, d)
     assert rc == 0, err[-3000:]
-    log = (d / "run" / "run.log").read_text()  # quiet=true: nothing on the console, everything in the log
+    assert "[search]" not in out + err and "search:" not in err  # quiet=true: nothing on the console
+    return d / "sweep", out, err
+
+
+def _seed(job: Path) -> int:
+    return json.loads((job / "metrics.json").read_text())["settings"]["seed"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(sweep):
+    """The seed-0 job of the multirun: TINY run from start to end without interruption."""
+    folder, _, _ = sweep
+    (job,) = [p for p in folder.iterdir() if (p / "metrics.json").is_file() and _seed(p) == 0]
+    log = (job / "run.log").read_text()  # quiet=true: nothing on the console, everything in the log
     assert "[search] update 75/75" in log and "compiling search ..." in log and "settings:" in log
-    assert "[search]" not in out + err and "search:" not in err
-    return d / "run"
+    return job
 
 
-def test_killed_run_resumes_bitwise(uninterrupted, cache, tmp_path):
+def test_killed_run_resumes_bitwise(uninterrupted, cache, tmp_path, capsys):
     folder = tmp_path / "killed"
     proc = _start([*TINY, f"hydra.run.dir={folder}"], cache, tmp_path)
     _wait_for_chunk(proc, folder / "checkpoint.npz", 1)
@@ -105,7 +130,7 @@ def test_killed_run_resumes_bitwise(uninterrupted, cache, tmp_path):
     b = json.loads((folder / "metrics.json").read_text())["goals"]
     assert a == b
     # a finished run's folder is still refused
-    rc, out, err = _run([*TINY, f"hydra.run.dir={folder}"], cache, tmp_path)
+    rc, err = _refused([*TINY, f"hydra.run.dir={folder}"], capsys)
     assert rc == 2 and "finished run" in err
 
 
@@ -114,7 +139,7 @@ LONG = [o for o in TINY if not o.startswith(("optimizer.num_rollouts", "optimize
     "optimizer.num_rollouts=512", "optimizer.chunk=50", "optimizer.num_updates=150"]
 
 
-def test_ctrl_c_stops_within_5_s_and_keeps_the_checkpoint(cache, tmp_path):
+def test_ctrl_c_stops_within_5_s_and_keeps_the_checkpoint(cache, tmp_path, capsys):
     folder = tmp_path / "interrupted"
     proc = _start([*LONG, f"hydra.run.dir={folder}"], cache, tmp_path)
     _wait_for_chunk(proc, folder / "checkpoint.npz", 1)
@@ -133,7 +158,7 @@ def test_ctrl_c_stops_within_5_s_and_keeps_the_checkpoint(cache, tmp_path):
     assert not (folder / "metrics.json").exists()
     _no_half_files(folder)
     # another configuration in the unfinished folder: refused, naming the checkpoint; nothing loaded
-    rc, out, err = _run([*LONG, "seed=1", f"hydra.run.dir={folder}"], cache, tmp_path)
+    rc, err = _refused([*LONG, "seed=1", f"hydra.run.dir={folder}"], capsys)
     assert rc == 2 and "another configuration" in err and str(folder / "checkpoint.npz") in err
     assert "seed: 0" in (folder / ".hydra" / "config.yaml").read_text()  # refused before hydra rewrote it
     assert checkpoint.load(folder / "checkpoint.npz", None).stages == ck.stages
@@ -153,14 +178,13 @@ def _paper_cfg(overrides) -> dict:
     return {k: cfg[k] for k in experiment.PAPER_KEYS}
 
 
-def test_rerun_sweep_skips_finished_jobs_and_keys_folders_by_config(cache, tmp_path):
-    sweep = tmp_path / "sweep"
-    small = TINY  # the same shapes as the other runs: the compiled functions come from the cache
-    rc, out, err = _run(["-m", *small, "seed=0,1", f"hydra.sweep.dir={sweep}"], cache, tmp_path)
-    assert rc == 0, err[-3000:]
+def test_rerun_sweep_skips_finished_jobs_and_keys_folders_by_config(sweep, cache, tmp_path):
+    sweep, _, _ = sweep  # `-m TINY seed=0,1`, finished (the module's fixture)
     first = sorted(p.name for p in sweep.iterdir() if p.is_dir())
     assert len(first) == 2 and all((sweep / f / "metrics.json").is_file() for f in first)
+    assert {_seed(sweep / f) for f in first} == {0, 1}
     stamp = {f: (sweep / f / "metrics.json").stat().st_mtime_ns for f in first}
+    small = TINY  # the same shapes as the other runs: the compiled functions come from the cache
     rc, out, err = _run(["-m", *small, "seed=0,1,2", f"hydra.sweep.dir={sweep}"], cache, tmp_path)
     assert rc == 0, err[-3000:]
     folders = sorted(p.name for p in sweep.iterdir() if p.is_dir())
