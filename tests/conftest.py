@@ -1,12 +1,35 @@
 """Test configuration: strict JAX settings and the optional ``../shared`` data folder."""
 
+import atexit
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import jax
 import pytest
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+# A compilation cache private to this process (each xdist worker gets its own folder, removed at
+# exit): a program compiled again in the same worker -- a loaded policy's, another test's identical
+# rollout -- is read back instead of compiled. Never shared between processes: JAX's cache has no
+# cross-process lock (the CLI children of test_resume/test_cli use their own folders).
+_JIT_CACHE = tempfile.mkdtemp(prefix="jaxhybrid-test-jit-")
+atexit.register(shutil.rmtree, _JIT_CACHE, True)
+jax.config.update("jax_compilation_cache_dir", _JIT_CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+# xdist runs whole files per worker (pyproject: --dist loadfile), so module fixtures are built once;
+# the files that take longest go first so the two workers end together (measured on the 2-core CI)
+_FIRST = ("test_pose_ik.py", "test_resume.py", "test_pose_pipeline.py", "test_readme.py", "test_hybrid.py",
+          "test_experiment.py", "test_ik.py", "test_policy.py", "test_methods_mjx.py", "test_axis_cone.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_FIRST)}
+    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(_FIRST)))  # stable: order kept within
 
 _REPO = Path(__file__).resolve().parents[1]
 

@@ -24,7 +24,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _jaxhybrid(args, cwd):
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    # the launcher's jobs run at once: no shared compilation cache (JAX's has no cross-process lock)
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR="off")
     return subprocess.run([sys.executable, "-m", "jaxhybrid.cli", *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=900)
 

@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import jax
@@ -170,8 +171,12 @@ def test_bad_sweep_values_name_the_setting_before_anything_is_built(planar_cfg, 
     assert err.value.field == field
 
 
+_CACHE = tempfile.mkdtemp(prefix="jaxhybrid_sweep_cache_")  # this module's children only (not ~/.cache, which
+# other processes share without a lock); they run one at a time
+
+
 def _jaxhybrid(args, cwd):
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR=_CACHE)
     return subprocess.run([sys.executable, "-m", "jaxhybrid.cli", *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=600)
 
