@@ -206,6 +206,7 @@ def run_command(cfg: dict, out_dir, progress=print) -> dict:
     """``jaxhybrid run``: the paper's experiment for COMAN + teacher, else adapt a fitted policy to every goal."""
     from jaxhybrid.paper import experiment
 
+    _cone_setting(cfg["task"])  # a cone on a position-only task is refused here, not silently dropped
     if cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher" \
             and not cfg["task"].get("orientation", False):
         return experiment.run_experiment({k: cfg[k] for k in experiment.PAPER_KEYS}, out_dir, progress=progress)

@@ -186,3 +186,7 @@ def test_command_line_settings_compose_into_the_constraint():
         plain = OmegaConf.to_container(compose("evaluate"), resolve=True)
     assert cli._cone_setting(cfg["task"]) == axis_cone.AxisCone(flag="upright", cone_deg=12.5, margin_deg=0.5)
     assert cli._cone_setting(plain["task"]) is None
+    # `jaxhybrid run` on a position-only task refuses the cone before any work (never silently ignored)
+    plain["task"]["cone_deg"] = 15.0
+    with pytest.raises(InvalidInputError, match="^task.cone_deg: an axis-cone constraint needs a full-pose"):
+        cli.run_command(plain, "/nonexistent/never-written")
