@@ -410,7 +410,7 @@ class HybridPolicy:
             "format": FORMAT, "version": FORMAT_VERSION,
             "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
                        "num_dofs": self.num_dofs, "num_components": int(self.config.num_components),
-                       "orientation": self.orientation, "cone": self.cone is not None},
+                       "orientation": self.orientation},
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
                        "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance,
@@ -463,7 +463,7 @@ class HybridPolicy:
         sh = header["shapes"]
         template_model = _model_template(sh, config)
         cone = None if header.get("cone") is None else AxisCone(**header["cone"])
-        if sh.get("cone"):
+        if cone is not None:
             spec = jax.ShapeDtypeStruct
             dt = template_model.q_start.dtype
             template_model = template_model._replace(cone=ConeModel(
