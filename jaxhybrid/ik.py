@@ -31,7 +31,9 @@ open-loop eq.-6 form is ``feedback=False``.
 The step is computed as :math:`dq = v\\,dt + J^+ (r - J v\\,dt)` (:math:`= J^+ r + (I - J^+J) v\\,dt`),
 with the 3x3 system solved in closed form (adjugate) and :math:`\\sigma_{min}` from the closed-form
 eigenvalues of the symmetric :math:`J J^T`: no SVD, no projector matrix, only elementwise
-arithmetic, so a batch of rollouts can sit on the *last* axis (:func:`ik_pass_batch`).
+arithmetic and sums over the joint axis, so a batch of rollouts can sit on the *last* axis
+(:func:`ik_pass_batch`). Arrays are joint-major: ``J`` is (3, D, *B), ``q`` (D, *B); the program
+has the same size for any number of joints (see :mod:`jaxhybrid.kinematics`).
 
 All functions are pure and un-jitted; the caller jits. Inputs are validated by the eager
 ``*_checked`` wrappers. An unreachable target is not an error: the pass runs and reports the final
@@ -48,7 +50,7 @@ import numpy as np
 
 from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.kinematics import ChainKinematics, fk_jacobian_lists
+from jaxhybrid.kinematics import ChainKinematics, chain_frames, fk_jacobian
 
 _TINY = 1e-30
 
@@ -109,23 +111,10 @@ class IKResult(NamedTuple):
 # serves one configuration and a batch-last block; sums over joints run along axis 0.
 
 
-def _sum0(x):
-    """Sum over the leading (joint) axis, unrolled into elementwise adds.
-
-    ``jnp.sum(x, axis=0)`` on a batch-last (D, H) block is a column reduction that XLA:CPU compiles
-    very badly for some D: measured on the 7-DoF Sawyer, the batched IK pass cost 170 us per
-    rollout-step with it and about 1 us with the unrolled sum (COMAN, D = 10: 0.8 us either way).
-    """
-    out = x[0]
-    for i in range(1, x.shape[0]):
-        out = out + x[i]
-    return out
-
-
-def _gram(j0, j1, j2):
-    """The 6 entries of the symmetric J J^T from the rows of J (each (D, ...))."""
-    s = lambda a, b: _sum0(a * b)  # noqa: E731
-    return s(j0, j0), s(j0, j1), s(j0, j2), s(j1, j1), s(j1, j2), s(j2, j2)
+def _gram(jac):
+    """The 6 entries of the symmetric J J^T from ``jac`` (3, D, *B): sums over the joint axis."""
+    s = lambda a, b: jnp.sum(jac[a] * jac[b], axis=0)  # noqa: E731
+    return s(0, 0), s(0, 1), s(0, 2), s(1, 1), s(1, 2), s(2, 2)
 
 
 def _sym3_min_eig(a00, a01, a02, a11, a12, a22):
@@ -170,6 +159,15 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+def _flat_norm2(rows, u):
+    """:math:`\\|J^T u\\|^2` for rows (3, D, *B) (or 3 lists of D entries, the Pallas kernel's form)."""
+    if isinstance(rows, (list, tuple)):
+        g = [u[0] * x + u[1] * y + u[2] * z for x, y, z in zip(rows[0], rows[1], rows[2])]
+        return _lsum([x * x for x in g])
+    g = u[0][None] * rows[0] + u[1][None] * rows[1] + u[2][None] * rows[2]
+    return jnp.sum(g * g, axis=0)
+
+
 def _leave_out_flat_direction(gram, rows, params: IKParams):
     """J J^T with a direction the chain cannot move in (in any orientation) left out of the task.
 
@@ -183,7 +181,7 @@ def _leave_out_flat_direction(gram, rows, params: IKParams):
     rounding (:math:`J^T u \\approx 0`). A tilted planar arm thus steps as the same arm in the x-y
     plane (where :func:`_fill_zero_rows` already removed the zero z row, so nothing is added).
 
-    ``rows``: the 3 rows of J as lists of D entries (arrays, or Python floats for constant zeros).
+    ``rows``: J as a (3, D, *B) array (or 3 lists of D entries).
     Call it after :func:`_fill_zero_rows` and before :func:`_sigma_and_lambda2`.
     """
     a00, a01, a02, a11, a12, a22 = gram
@@ -197,8 +195,7 @@ def _leave_out_flat_direction(gram, rows, params: IKParams):
     nn = pick(norms)
     inv = 1.0 / jnp.sqrt(jnp.maximum(nn, _TINY))
     u = [pick([c[k] for c in crosses]) * inv for k in range(3)]
-    g = [u[0] * x + u[1] * y + u[2] * z for x, y, z in zip(rows[0], rows[1], rows[2])]
-    s = _lsum([x * x for x in g])
+    s = _flat_norm2(rows, u)
     total = a00 + a11 + a22
     flat = (s <= FLAT_DIRECTION_TOL * total) & (nn > _TINY) & (total > 0)
     add = jnp.where(flat, jnp.maximum(total, params.singular_threshold ** 2), 0.0)
@@ -231,36 +228,22 @@ def _sym3_adjugate(m00, m01, m02, m11, m12, m22):
     return (c00, c01, c02, c11, c12, c22), jnp.maximum(det, _TINY)
 
 
-def _entries(x) -> list:
-    """A (D, ...) array or a list of D entries, as a list of D entries."""
-    return list(x) if isinstance(x, (list, tuple)) else [x[i] for i in range(x.shape[0])]
-
-
-def _dls_step(j0, j1, j2, r, v, dt, params: IKParams):
+def _dls_step(jac, r, v, dt, params: IKParams):
     """dq = v dt + J^+ (r - J v dt), sigma_min and the damping lambda^2 used.
 
-    Rows ``j*`` and ``v`` are (D, ...) arrays or lists of D entries of a common batch shape; ``r``
-    has 3 entries. Returns ``dq`` in the same form (array or list). Everything is written per
-    joint entry: stacking the FK/Jacobian entries into (D, H) blocks inside the IK loop made
-    XLA:CPU recompute them per use (measured on the 7-DoF Sawyer: 140-170 us per rollout-step
-    against ~1 us this way).
+    ``jac`` (3, D, *B), ``r`` (3, *B), ``v`` (D, *B); returns ``dq`` (D, *B) and (*B) entries.
     """
-    as_list = isinstance(j0, (list, tuple))
-    rows = [_entries(j0), _entries(j1), _entries(j2)]
-    vdt = [x * dt for x in _entries(v)]
-    dot = lambda a, b: _lsum([x * y for x, y in zip(a, b)])  # noqa: E731
-    w = [r[k] - dot(rows[k], vdt) for k in range(3)]
-    gram = (dot(rows[0], rows[0]), dot(rows[0], rows[1]), dot(rows[0], rows[2]),
-            dot(rows[1], rows[1]), dot(rows[1], rows[2]), dot(rows[2], rows[2]))
-    a00, a01, a02, a11, a12, a22 = gram = _task_gram(gram, rows, params)
+    vdt = v * dt
+    w = r - jnp.sum(jac * vdt[None], axis=1)
+    a00, a01, a02, a11, a12, a22 = gram = _task_gram(_gram(jac), jac, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv_det = 1.0 / det
     y0 = (c00 * w[0] + c01 * w[1] + c02 * w[2]) * inv_det
     y1 = (c01 * w[0] + c11 * w[1] + c12 * w[2]) * inv_det
     y2 = (c02 * w[0] + c12 * w[1] + c22 * w[2]) * inv_det
-    dq = [vdt[i] + rows[0][i] * y0 + rows[1][i] * y1 + rows[2][i] * y2 for i in range(len(vdt))]
-    return (dq if as_list else jnp.stack(dq)), sigma, lam2
+    dq = vdt + jac[0] * y0[None] + jac[1] * y1[None] + jac[2] * y2[None]
+    return dq, sigma, lam2
 
 
 def _lsum(terms):
@@ -299,8 +282,7 @@ def damped_pinv(jac: jax.Array, damping: jax.Array, singular_threshold: jax.Arra
     """
     jac = _check_jac(jac)
     params = IKParams(jnp.asarray(damping), jnp.asarray(singular_threshold))
-    rows = [_entries(jac[k]) for k in range(3)]
-    a00, a01, a02, a11, a12, a22 = gram = _task_gram(_gram(jac[0], jac[1], jac[2]), rows, params)
+    a00, a01, a02, a11, a12, a22 = gram = _task_gram(_gram(jac), jac, params)
     sigma, lam2 = _sigma_and_lambda2(gram, params)
     (c00, c01, c02, c11, c12, c22), det = _sym3_adjugate(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2)
     inv = jnp.stack([jnp.stack([c00, c01, c02]), jnp.stack([c01, c11, c12]), jnp.stack([c02, c12, c22])]) / det
@@ -334,7 +316,7 @@ def ik_increment(kin, q: jax.Array, dxi: jax.Array, null_velocity: jax.Array, dt
         dq, sigma = ik_increments(kin, q[None], dxi[None], null_velocity[None], dt, params)
         return dq[0], sigma[0]
     _, jac = kin.fk_and_jacobian(q)
-    dq, sigma, _ = _dls_step(jac[0], jac[1], jac[2], dxi, null_velocity, dt, params)
+    dq, sigma, _ = _dls_step(jac, dxi, null_velocity, dt, params)
     return dq, sigma
 
 
@@ -343,28 +325,21 @@ def ik_increments(kin: ChainKinematics, q: jax.Array, dxi: jax.Array, null_veloc
     """:func:`ik_increment` for M states at once on the chain backend: q (M, D), dxi (M, 3),
     null_velocity (M, D) -> dq (M, D), sigma (M,).
 
-    Computed on per-joint entries of shape (M,), with no (3, D) Jacobian stacked per state: under
-    nested vmaps (folds x seeds x rollouts x steps) the stacked form made XLA:CPU recompute the
-    FK entries per use (measured: the cost of 4 Sawyer folds x 33 rollouts 1.7 s, against 10 ms
-    for one fold).
+    Computed joint-major with the M states on the last axis (one chain walk for all of them).
     """
     dtype = jnp.result_type(q, dxi)
-    qs = [q[:, i] for i in range(q.shape[-1])]
-    _, rows = _fk_jac_lists(kin, qs, dtype)
-    v = [null_velocity[:, i] for i in range(q.shape[-1])]
-    dq, sigma, _ = _dls_step(rows[0], rows[1], rows[2], [dxi[:, k] for k in range(3)], v, dt, params)
-    return jnp.stack(dq, axis=-1), sigma
+    q_t = q.astype(dtype).T
+    _, jac = fk_jacobian(kin, q_t)
+    dq, sigma, _ = _dls_step(jac, dxi.astype(dtype).T, null_velocity.astype(dtype).T, dt, params)
+    return dq.T, sigma
 
 
 def _violation(q, lower, upper):
-    lower, upper = jnp.asarray(lower, dtype=q.dtype), jnp.asarray(upper, dtype=q.dtype)
-    if q.ndim == 2:  # batch-last (D, H)
-        lower, upper = lower[:, None], upper[:, None]
-    beyond = jnp.maximum(jnp.maximum(lower - q, q - upper), 0.0)
-    out = beyond[0]
-    for i in range(1, beyond.shape[0]):  # unrolled max over joints (see _sum0)
-        out = jnp.maximum(out, beyond[i])
-    return out
+    """Largest distance beyond a joint limit of joint-major ``q`` (D, *B)."""
+    nb = q.ndim - 1
+    lower = jnp.asarray(lower, dtype=q.dtype).reshape((-1,) + (1,) * nb)
+    upper = jnp.asarray(upper, dtype=q.dtype).reshape((-1,) + (1,) * nb)
+    return jnp.max(jnp.maximum(jnp.maximum(lower - q, q - upper), 0.0), axis=0)
 
 
 def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, feedback: bool = True,
@@ -394,9 +369,6 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
     dtype = jnp.result_type(q0, path)
     q0, path = q0.astype(dtype), path.astype(dtype)
 
-    if isinstance(kin, ChainKinematics):
-        return _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback, store_trajectory, dtype)
-
     def step(carry, xs):
         q, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
@@ -404,7 +376,7 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
         err = pos - prev_target
         r = target - pos if feedback else target - prev_target
         v = nullspace.velocity(theta, s, q).astype(dtype)
-        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, v, dt, params)
+        dq, sigma, lam2 = _dls_step(jac, r, v, dt, params)
         q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, jnp.sum(err * err)),
                  jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))
@@ -421,71 +393,14 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
                     max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
 
 
-def _fk_jac_lists(kin: ChainKinematics, qs: list, dtype):
-    """FK and Jacobian entries of the chain on per-joint entries, constants broadcast to arrays."""
-    pos, jac = fk_jacobian_lists(kin, qs)
-    full = lambda x: jnp.full(qs[0].shape, x, dtype) if isinstance(x, float) else x  # noqa: E731
-    return [full(x) for x in pos], [[full(x) for x in row] for row in jac]
-
-
-def _violation_lists(kin: ChainKinematics, qs: list):
-    """Largest distance beyond a joint limit over the per-joint entries ``qs``."""
-    lower, upper = np.asarray(kin.lower, dtype=float).tolist(), np.asarray(kin.upper, dtype=float).tolist()
-    return _lsum_max([jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)])
-
-
-def _ik_pass_chain(kin, q0, path, theta, nullspace, phase, dt, params, feedback, store_trajectory, dtype) -> IKResult:
-    """:func:`ik_pass` for the chain backend, with the joints carried as a list of D entries.
-
-    Same arithmetic as the generic loop; stacking the FK/Jacobian-dependent entries into a (D,)
-    vector inside the scan made XLA:CPU recompute them per use (see :func:`_dls_step`), which on
-    the Sawyer cost ~250 us per step under vmap.
-    """
-    violation = lambda qs: _violation_lists(kin, qs)  # noqa: E731
-    fk_jac = lambda qs: _fk_jac_lists(kin, qs, dtype)  # noqa: E731
-
-    def step(carry, xs):
-        qs, min_sigma, max_err2, max_viol, max_lam2 = carry
-        target, prev_target, s = xs
-        pos, jac = fk_jac(qs)
-        err2 = sum((pos[k] - prev_target[k]) ** 2 for k in range(3))
-        r = [target[k] - pos[k] for k in range(3)] if feedback else [target[k] - prev_target[k] for k in range(3)]
-        v = nullspace.velocity(theta, s, jnp.stack(qs)).astype(dtype)
-        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, _entries(v), dt, params)
-        q_new = [a + b for a, b in zip(qs, dq)]
-        carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                 jnp.maximum(max_viol, violation(q_new)), jnp.maximum(max_lam2, lam2))
-        return carry, (q_new if store_trajectory else None)
-
-    qs0 = [q0[i] for i in range(q0.shape[0])]
-    init = (qs0, jnp.asarray(jnp.inf, dtype), jnp.asarray(0.0, dtype), violation(qs0), jnp.asarray(0.0, dtype))
-    (qs, min_sigma, max_err2, max_viol, max_lam2), hist = jax.lax.scan(step, init, (path[1:], path[:-1], phase[1:]))
-    q_final = jnp.stack(qs)
-    pos, _ = fk_jac(qs)
-    ee_final = jnp.stack(pos)
-    final_err2 = jnp.sum((ee_final - path[-1]) ** 2)
-    traj = jnp.concatenate([q0[None], jnp.stack(hist, axis=-1)], axis=0) if store_trajectory else None
-    return IKResult(q_final=q_final, q=traj, ee_final=ee_final, final_error=jnp.sqrt(final_err2),
-                    max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
-                    max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
-
-
-def _chain_fk_jac_batch(kin: ChainKinematics, q: jax.Array):
-    """Batch-last FK/Jacobian: q (D, H) -> pos 3 x (H,), rows 3 x (D, H)."""
-    qs = [q[i] for i in range(kin.num_dofs)]
-    pos, jac = fk_jacobian_lists(kin, qs)
-    full = lambda x: jnp.full(qs[0].shape, x, q.dtype) if isinstance(x, float) else jnp.broadcast_to(x, qs[0].shape)
-    return [full(x) for x in pos], [jnp.stack([full(x) for x in row]) for row in jac]
-
-
 def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams, *,
                   feedback: bool = True) -> IKResult:
     """:func:`ik_pass` for H rollouts at once (no trajectory stored), same results as its vmap.
 
     With a :class:`~jaxhybrid.kinematics.ChainKinematics` the batch sits on the last axis inside
-    (elementwise arithmetic only, fastest on CPU and GPU); other backends fall back to ``vmap``.
-    For the fastest code, close over ``kin`` (its constants then fold at trace time) rather than
-    passing it as a jit argument.
+    (joint-major (D, H) blocks, fastest on CPU and GPU); other backends fall back to ``vmap``.
+    Pass ``kin`` through ``jax.jit`` as an argument: robots of the same joint layout then share
+    the compiled program.
 
     Args:
         kin, nullspace, phase, dt, params, feedback: as in :func:`ik_pass`.
@@ -511,40 +426,35 @@ def ik_pass_batch(kin, q0, path, thetas, nullspace, phase, dt, params: IKParams,
     path_t = (jnp.transpose(path, (1, 2, 0)) if path.ndim == 3 else path).astype(dtype)  # (N,3,H) or (N,3)
     theta_t = thetas.T.astype(dtype)  # (P, H)
     velocity = jax.vmap(nullspace.velocity, in_axes=(1, None, 1), out_axes=1)
-    violation = lambda qs: _violation_lists(kin, qs)  # noqa: E731
-    fk_jac = lambda qs: _fk_jac_lists(kin, qs, dtype)  # noqa: E731
+    lower, upper = kin.lower, kin.upper
 
-    # the joints travel as a list of D (H,) entries: no (D, H) stacking inside the loop (see _dls_step)
     def step(carry, xs):
-        qs, min_sigma, max_err2, max_viol, max_lam2 = carry
+        q, min_sigma, max_err2, max_viol, max_lam2 = carry
         target, prev_target, s = xs
-        pos, jac = fk_jac(qs)
-        err2 = sum((pos[k] - prev_target[k]) ** 2 for k in range(3))
-        r = [target[k] - pos[k] for k in range(3)] if feedback else [target[k] - prev_target[k] for k in range(3)]
-        v = velocity(theta_t, s, jnp.stack(qs)).astype(dtype)
-        dq, sigma, lam2 = _dls_step(jac[0], jac[1], jac[2], r, _entries(v), dt, params)
-        q_new = [a + b for a, b in zip(qs, dq)]
+        pos, jac = fk_jacobian(kin, q)
+        err2 = jnp.sum((pos - _col(prev_target)) ** 2, axis=0)
+        r = (_col(target) - pos) if feedback else jnp.broadcast_to(_col(target - prev_target), pos.shape)
+        v = velocity(theta_t, s, q).astype(dtype)
+        dq, sigma, lam2 = _dls_step(jac, r, v, dt, params)
+        q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                 jnp.maximum(max_viol, violation(q_new)), jnp.maximum(max_lam2, lam2))
+                 jnp.maximum(max_viol, _violation(q_new, lower, upper)), jnp.maximum(max_lam2, lam2))
         return carry, None
 
-    qs0 = [q[i] for i in range(q.shape[0])]
-    init = (qs0, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), violation(qs0), jnp.zeros((num,), dtype))
-    (qs, min_sigma, max_err2, max_viol, max_lam2), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
-    pos, _ = fk_jac(qs)
-    ee = jnp.stack(pos, axis=-1)  # (H, 3)
+    init = (q, jnp.full((num,), jnp.inf, dtype), jnp.zeros((num,), dtype), _violation(q, lower, upper),
+            jnp.zeros((num,), dtype))
+    (q, min_sigma, max_err2, max_viol, max_lam2), _ = jax.lax.scan(step, init, (path_t[1:], path_t[:-1], phase[1:]))
+    ee = chain_frames(kin, q).ee_pos.T  # (H, 3)
     goal = path[:, -1] if path.ndim == 3 else path[-1][None, :]
     final_err2 = jnp.sum((ee - goal) ** 2, axis=-1)
-    return IKResult(q_final=jnp.stack(qs, axis=-1), q=None, ee_final=ee, final_error=jnp.sqrt(final_err2),
+    return IKResult(q_final=q.T, q=None, ee_final=ee, final_error=jnp.sqrt(final_err2),
                     max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)), min_sigma=min_sigma,
                     max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
 
 
-def _lsum_max(terms):
-    out = terms[0]
-    for t in terms[1:]:
-        out = jnp.maximum(out, t)
-    return out
+def _col(x):
+    """A (3,) target against (3, H) entries, or a (3, H) target as it is."""
+    return x[:, None] if x.ndim == 1 else x
 
 
 # ---------------------------------------------------------------- eager validation

@@ -13,16 +13,19 @@ with :math:`M` a rotation about (hinge) or translation along (slide) the local z
 :math:`z_i \\times (p_{ee} - p_i)` for a hinge and :math:`z_i` for a slide (the :math:`J` of
 Huang et al. 2018, eq. 6).
 
-Everything is written as elementwise scalar arithmetic on the joint entries, so the same code
-serves a single configuration (``q`` of shape (D,)) and a batch-last block (``q`` of shape (D, H),
-used by :func:`jaxhybrid.ik.ik_pass_batch`). When the constants are concrete at trace time (the
-kinematics object is closed over rather than passed as a jit argument), multiplications by exact
-zeros and ones are removed while tracing.
+Everything is array arithmetic on a joint-major, batch-last layout: ``q`` has shape (D, *B) (B empty
+for one configuration, (H,) for the batch-last block of :func:`jaxhybrid.ik.ik_pass_batch`), and the
+walk down the chain is a ``lax.scan`` over the D joints whose body handles one joint. The traced
+program therefore has the same size for every robot (the joint count is a loop trip count), and the
+chain's constants (``frame_rot``, ``frame_pos``, ``ee_local``, limits) are ordinary arrays, traced
+when the kinematics object is passed through ``jax.jit`` as an argument: two robots with the same
+joint layout (count and hinge/slide types) share one compiled program.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -59,9 +62,16 @@ class ChainKinematics:
         """Number D of joints (static)."""
         return len(self.joint_types)
 
+    @property
+    def hinge_mask(self) -> np.ndarray:
+        """(D,) static bool: joint i is a hinge (else a slide)."""
+        return np.array([t == "hinge" for t in self.joint_types], dtype=bool)
+
     def fk(self, q: jax.Array) -> jax.Array:
         """End-effector position (3,) for one configuration ``q`` (D,); callers vmap."""
-        return self.fk_and_jacobian(q)[0]
+        q = jnp.asarray(q)
+        _check_q_shape(q, self.num_dofs)
+        return chain_frames(self, q).ee_pos
 
     def jacobian(self, q: jax.Array) -> jax.Array:
         """Geometric position Jacobian (3, D) at ``q`` (D,)."""
@@ -71,11 +81,7 @@ class ChainKinematics:
         """End-effector position (3,) and position Jacobian (3, D) at ``q`` (D,)."""
         q = jnp.asarray(q)
         _check_q_shape(q, self.num_dofs)
-        qs = [q[i] for i in range(self.num_dofs)]
-        pos, jac = fk_jacobian_lists(self, qs)
-        pos = jnp.stack([_materialize(x, qs[0]) for x in pos])
-        jac = jnp.stack([jnp.stack([_materialize(x, qs[0]) for x in row]) for row in jac])
-        return pos, jac
+        return fk_jacobian(self, q)
 
 
 jax.tree_util.register_dataclass(ChainKinematics)
@@ -86,60 +92,6 @@ def _check_q_shape(q, num_dofs: int):
         from jaxhybrid.errors import InvalidInputError
 
         raise InvalidInputError("q", f"expected shape ({num_dofs},), got {q.shape}")
-
-
-def _materialize(x, like: jax.Array) -> jax.Array:
-    """A Python-float constant (folded at trace time) as an array of ``like``'s shape/dtype."""
-    if isinstance(x, float):
-        return jnp.full(like.shape, x, dtype=like.dtype)
-    return jnp.broadcast_to(x, like.shape).astype(like.dtype)
-
-
-# ---------------------------------------------------------------- elementwise scalar algebra
-# Values are Python floats (trace-time constants) or arrays; exact 0 / 1 constants are folded.
-
-
-def _mul(a, b):
-    if isinstance(a, float):
-        if a == 0.0:
-            return 0.0
-        if a == 1.0:
-            return b
-        if a == -1.0:
-            return _neg(b)
-    if isinstance(b, float):
-        if b == 0.0:
-            return 0.0
-        if b == 1.0:
-            return a
-        if b == -1.0:
-            return _neg(a)
-    return a * b
-
-
-def _neg(a):
-    return -a
-
-
-def _add(*terms):
-    live = [t for t in terms if not (isinstance(t, float) and t == 0.0)]
-    if not live:
-        return 0.0
-    out = live[0]
-    for t in live[1:]:
-        out = out + t
-    return out
-
-
-def _sub(a, b):
-    return _add(a, _neg(b)) if not (isinstance(b, float) and b == 0.0) else a
-
-
-def _values(arr):
-    """Nested Python floats when ``arr`` is concrete (enables folding), else the traced array."""
-    if isinstance(arr, jax.core.Tracer):
-        return arr
-    return np.asarray(arr, dtype=np.float64).tolist()
 
 
 def sincos(q):
@@ -161,64 +113,100 @@ def sincos(q):
     return s, c
 
 
-def chain_frames(kin: ChainKinematics, qs: list) -> tuple[list, list, list, list]:
-    """The walk down the chain on per-joint entries, shared by every FK/Jacobian kernel.
+class ChainFrames(NamedTuple):
+    """The walk down the chain at joints ``q`` (D, *B), batch-last.
 
-    Returns:
-        ``(axes, anchors, rot_last, pos_last)``: each joint's world axis and anchor (3 entries each),
-        and the last joint frame after its motion (3x3 nested entries, 3 entries).
+    Attributes:
+        axes: (D, 3, *B) each joint's axis in the world frame.
+        anchors: (D, 3, *B) each joint's anchor in the world frame.
+        rot: (3, 3, *B) the last joint frame after its motion (world frame).
+        pos: (3, *B) its origin.
+        ee_pos: (3, *B) the end-effector point.
     """
-    rot_c, pos_c = _values(kin.frame_rot), _values(kin.frame_pos)
-    axes, anchors = [], []
-    rot_m, pos_m = None, None  # frame i-1 after its motion
-    for i, kind in enumerate(kin.joint_types):
-        if rot_m is None:
-            rot = [[rot_c[i][r][c] for c in range(3)] for r in range(3)]
-            pos = [pos_c[i][r] for r in range(3)]
-        else:
-            rot = [[_add(*[_mul(rot_m[r][k], rot_c[i][k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
-            pos = [_add(pos_m[r], *[_mul(rot_m[r][k], pos_c[i][k]) for k in range(3)]) for r in range(3)]
-        axis = [rot[r][2] for r in range(3)]
-        axes.append(axis)
-        anchors.append(pos)
-        if kind == "hinge":
-            s, c = sincos(qs[i])
-            rot_m = [[_add(_mul(c, rot[r][0]), _mul(s, rot[r][1])),
-                      _sub(_mul(c, rot[r][1]), _mul(s, rot[r][0])), rot[r][2]] for r in range(3)]
-            pos_m = pos
-        else:
-            rot_m = rot
-            pos_m = [_add(pos[r], _mul(qs[i], axis[r])) for r in range(3)]
-    return axes, anchors, rot_m, pos_m
+
+    axes: jax.Array
+    anchors: jax.Array
+    rot: jax.Array
+    pos: jax.Array
+    ee_pos: jax.Array
 
 
-def fk_jacobian_lists(kin: ChainKinematics, qs: list) -> tuple[list, list]:
-    """FK and Jacobian on per-joint entries (the shared kernel of both batch layouts).
+def _rotate(rot, vec):
+    """``rot @ vec`` for (3, 3, *B) and (3, *B) (or (3,) constants), as three broadcast products."""
+    return rot[:, 0] * vec[0:1] + rot[:, 1] * vec[1:2] + rot[:, 2] * vec[2:3]
 
-    Args:
-        kin: the chain.
-        qs: D arrays of a common (batch) shape, ``qs[i]`` the value of joint i.
 
-    Returns:
-        ``(pos, jac)``: pos a list of 3 entries, jac 3 lists of D entries (arrays of the batch
-        shape, or Python floats for entries that are constant).
+def _expand(x, ndim: int):
+    """``x`` with ``ndim`` trailing unit axes (a per-joint constant against batch-last entries)."""
+    return jnp.reshape(x, jnp.shape(x) + (1,) * ndim)
+
+
+def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
+    """Every joint's world axis and anchor and the end-effector point at ``q`` (D, *B).
+
+    One ``lax.scan`` over the joints carries the previous joint frame after its motion (R, p):
+
+    .. math:: R_i = R\,C^{rot}_i,\quad p_i = p + R\,C^{pos}_i,\quad
+              R \leftarrow R_i\,\mathrm{Rot}_z(q_i)\ \text{(hinge)},\quad
+              p \leftarrow p_i + q_i\, z_i\ \text{(slide)}
+
+    The loop body is one joint's arithmetic, so the program does not grow with D.
     """
-    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)
-    ee_c = _values(kin.ee_local)
-    p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
-    jac = [[None] * kin.num_dofs for _ in range(3)]
-    for i, kind in enumerate(kin.joint_types):
-        z = axes[i]
-        if kind == "hinge":
-            d = [_sub(p_ee[r], anchors[i][r]) for r in range(3)]
-            col = [_sub(_mul(z[1], d[2]), _mul(z[2], d[1])),
-                   _sub(_mul(z[2], d[0]), _mul(z[0], d[2])),
-                   _sub(_mul(z[0], d[1]), _mul(z[1], d[0]))]
-        else:
-            col = z
-        for r in range(3):
-            jac[r][i] = col[r]
-    return p_ee, jac
+    dtype = q.dtype
+    batch = q.shape[1:]
+    nb = len(batch)
+    rot_c = jnp.asarray(kin.frame_rot, dtype)
+    pos_c = jnp.asarray(kin.frame_pos, dtype)
+    hinge = jnp.asarray(kin.hinge_mask)
+    sin, cos = sincos(q)
+
+    def body(carry, xs):
+        rot_m, pos_m = carry
+        rc, pc, c, s, qi, h = xs
+        rot = _matmul(rot_m, rc, nb)
+        pos = pos_m + _rotate(rot_m, _expand(pc, nb))
+        z = rot[:, 2]
+        c = jnp.where(h, c, 1.0)[None]
+        s = jnp.where(h, s, 0.0)[None]
+        t = jnp.where(h, 0.0, qi)[None]
+        x, y = rot[:, 0], rot[:, 1]
+        rot_n = jnp.stack([c * x + s * y, c * y - s * x, z], axis=1)
+        return (rot_n, pos + t * z), (z, pos)
+
+    eye = jnp.broadcast_to(_expand(jnp.eye(3, dtype=dtype), nb), (3, 3) + batch)
+    zero = jnp.zeros((3,) + batch, dtype)
+    (rot, pos), (axes, anchors) = jax.lax.scan(body, (eye, zero), (rot_c, pos_c, cos, sin, q, hinge))
+    ee_pos = pos + _rotate(rot, _expand(jnp.asarray(kin.ee_local, dtype), nb))
+    return ChainFrames(axes=axes, anchors=anchors, rot=rot, pos=pos, ee_pos=ee_pos)
+
+
+def _matmul(a, b, nb: int):
+    """``a @ b`` for a (3, 3, *B) frame and a (3, 3) constant (or (3, 3, *B)), batch-last."""
+    b = b if b.ndim == 2 + nb else _expand(b, nb)
+    return jnp.stack([a[:, 0] * b[0:1, c] + a[:, 1] * b[1:2, c] + a[:, 2] * b[2:3, c] for c in range(3)], axis=1)
+
+
+def cross(a, b):
+    """Cross product along axis 1 of two (K, 3, *B) stacks."""
+    return jnp.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                      a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def position_rows(kin: ChainKinematics, axes, anchors, point) -> jax.Array:
+    """(3, D, *B) geometric position Jacobian of ``point`` (3, *B) from the joint axes and anchors.
+
+    Column i is :math:`z_i \times (p - a_i)` for a hinge and :math:`z_i` for a slide.
+    """
+    col = cross(axes, point[None] - anchors)
+    hinge = _expand(jnp.asarray(kin.hinge_mask), axes.ndim - 1)
+    return jnp.swapaxes(jnp.where(hinge, col, axes), 0, 1)
+
+
+def fk_jacobian(kin: ChainKinematics, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """End-effector position (3, *B) and position Jacobian (3, D, *B) at ``q`` (D, *B)."""
+    frames = chain_frames(kin, q)
+    return frames.ee_pos, position_rows(kin, frames.axes, frames.anchors, frames.ee_pos)
 
 
 # ---------------------------------------------------------------- host-side compilation

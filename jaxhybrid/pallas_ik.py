@@ -45,7 +45,7 @@ import numpy as np
 
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.ik import IKParams, IKResult, _sigma_and_lambda2, _sym3_adjugate, _task_gram
-from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub
+from jaxhybrid.kinematics import ChainKinematics
 from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 
 __all__ = ["PallasKinematics", "pallas_from_robot", "ik_pass_batch_pallas", "make_kinematics", "BACKENDS"]
@@ -203,6 +203,38 @@ def _resolve_interpret(interpret) -> bool:
 
 
 # ---------------------------------------------------------------- the per-lane arithmetic
+
+
+# ---------------------------------------------------------------- trace-time constant folding
+# Inside the kernel every lane runs scalar code: the chain's constants are Python floats at trace
+# time and multiplications by exact 0 / 1 are removed while tracing (the kernel's own scalar algebra;
+# the XLA backends use the joint-major arrays of jaxhybrid.kinematics instead).
+
+
+def _mul(a, b):
+    for x, y in ((a, b), (b, a)):
+        if isinstance(x, float):
+            if x == 0.0:
+                return 0.0
+            if x == 1.0:
+                return y
+            if x == -1.0:
+                return -y
+    return a * b
+
+
+def _add(*terms):
+    live = [t for t in terms if not (isinstance(t, float) and t == 0.0)]
+    if not live:
+        return 0.0
+    out = live[0]
+    for t in live[1:]:
+        out = out + t
+    return out
+
+
+def _sub(a, b):
+    return a if isinstance(b, float) and b == 0.0 else _add(a, -b)
 
 
 def _sincos(q):

@@ -30,8 +30,9 @@ With ``orientation_weight = 0`` the pass is the position-only pass: a test holds
 An orientation task needs 6 DoF: fewer is an error (:func:`check_pose_ik_inputs`), exactly 6 is a
 :class:`NoNullSpaceWarning` (the null-space term has nothing left to move).
 
-Every step is elementwise arithmetic on per-joint entries, so :func:`pose_ik_pass_batch` keeps the
-H rollouts on the last axis like :func:`jaxhybrid.ik.ik_pass_batch`. All functions are pure and
+Every step is joint-major array arithmetic (the 6x6 factorisation on its 21 entries), so
+:func:`pose_ik_pass_batch` keeps the H rollouts on the last axis like
+:func:`jaxhybrid.ik.ik_pass_batch`, and the program has the same size for any number of joints. All functions are pure and
 un-jitted; the caller jits.
 """
 
@@ -47,9 +48,8 @@ import numpy as np
 
 from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError, JaxHybridWarning
-from jaxhybrid.ik import ZERO_ROW_TOL
-from jaxhybrid.pose_kinematics import (PoseKinematics, fk_pose_jacobian_lists, pose_frames_lists,
-                                      pose_jacobian_from_frames)
+from jaxhybrid.ik import ZERO_ROW_TOL, _violation as _joint_violation
+from jaxhybrid.pose_kinematics import PoseKinematics, fk_pose_jacobian, pose_frames, pose_jacobian_from_frames
 from jaxhybrid.quaternion import check_quaternion, matrix_entries_to_quat, quat_log_entries, quat_multiply_entries
 
 _TINY = 1e-30
@@ -180,13 +180,13 @@ def _cho_solve(low, b):
 
 
 def _gram_filled(rows, params):
-    """(J_W J_W^T) as nested lists with numerically zero rows left out (as in jaxhybrid.ik)."""
-    n = len(rows)
-    dot = lambda a, b: _lsum([x * y for x, y in zip(a, b)])  # noqa: E731
-    g = [[None] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(i + 1):
-            g[i][j] = g[j][i] = dot(rows[i], rows[j])
+    """(J_W J_W^T) as nested lists of entries with numerically zero rows left out (as in jaxhybrid.ik).
+
+    ``rows``: (n, D, *B); the Gram matrix is one sum over the joint axis.
+    """
+    n = rows.shape[0]
+    full = jnp.sum(rows[:, None] * rows[None, :], axis=2)
+    g = [[full[i, j] for j in range(n)] for i in range(n)]
     total = _lsum([g[i][i] for i in range(n)])
     zero = [(g[i][i] <= ZERO_ROW_TOL * total) & (total > 0) for i in range(n)]
     fill = jnp.maximum(total, params.singular_threshold ** 2)
@@ -214,26 +214,26 @@ def _min_eig_estimate(gram, u, num_iter: int, shift):
 
 
 def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int = 1):
-    """One damped least-squares step of the weighted 6-row task on per-joint entries.
+    """One damped least-squares step of the weighted 6-row task, joint-major arrays.
 
     ``dq = v dt + J_W^+ (r_W - J_W v dt)`` (:math:`= J_W^+ r_W + (I - J_W^+ J_W) v\\,dt`).
 
     Args:
-        rows: 6 rows of D entries, the *weighted* Jacobian :math:`J_W`.
-        r: 6 entries, the weighted residual :math:`W r`.
-        v: D entries, the null-space joint velocity.
+        rows: (6, D, *B) the *weighted* Jacobian :math:`J_W`.
+        r: (6, *B) the weighted residual :math:`W r`.
+        v: (D, *B) the null-space joint velocity.
         dt: () step length.
         params: :class:`PoseIKParams`.
         u: 6 entries, the warm-start vector of the inverse iteration.
         num_power_iter: static number of inverse-iteration steps.
 
     Returns:
-        ``(dq, sigma, lam2, u)``: D entries, the estimated :math:`\\sigma_{min}`, the damping
+        ``(dq, sigma, lam2, u)``: (D, *B), the estimated :math:`\\sigma_{min}`, the damping
         :math:`\\lambda^2` used, and the new iteration vector.
     """
-    vdt = [x * dt for x in v]
-    dot = lambda a, b: _lsum([x * y for x, y in zip(a, b)])  # noqa: E731
-    w = [r[k] - dot(rows[k], vdt) for k in range(6)]
+    vdt = v * dt
+    w_arr = r - jnp.sum(rows * vdt[None], axis=1)
+    w = [w_arr[k] for k in range(6)]
     gram = _gram_filled(rows, params)
     trace = _lsum([gram[i][i] for i in range(6)])
     eps = float(jnp.finfo(jnp.result_type(trace)).eps)
@@ -245,7 +245,7 @@ def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int =
     damped = [[gram[i][j] + lam2 if i == j else gram[i][j] for j in range(6)] for i in range(6)]
     low_d = _cholesky(damped)
     y = _cho_solve(low_d, w)
-    dq = [vdt[i] + _lsum([rows[k][i] * y[k] for k in range(6)]) for i in range(len(vdt))]
+    dq = vdt + jnp.sum(rows * jnp.stack(y)[:, None], axis=0)
     return dq, sigma, lam2, u
 
 
@@ -256,14 +256,8 @@ def _hand_quat(rot):
     return matrix_entries_to_quat(rot)
 
 
-def _violation(pkin, qs):
-    lower = np.asarray(pkin.chain.lower, dtype=float).tolist()
-    upper = np.asarray(pkin.chain.upper, dtype=float).tolist()
-    terms = [jnp.maximum(jnp.maximum(lo - x, x - hi), 0.0) for x, lo, hi in zip(qs, lower, upper)]
-    out = terms[0]
-    for t in terms[1:]:
-        out = jnp.maximum(out, t)
-    return out
+def _violation(pkin, q):
+    return _joint_violation(q, pkin.chain.lower, pkin.chain.upper)
 
 
 def _check_dofs_traced(pkin: PoseKinematics):
@@ -272,25 +266,11 @@ def _check_dofs_traced(pkin: PoseKinematics):
                                        f"this robot has {pkin.num_dofs}; use the position-only jaxhybrid.ik.ik_pass")
 
 
-def _split_constants(tree):
-    """``(arrays, rebuild)``: the array leaves of a nested structure whose other leaves are Python
-    floats (trace-time constants), and the function that puts given arrays back among the constants."""
-    leaves, treedef = jax.tree_util.tree_flatten(tree)
-    is_array = [not isinstance(x, float) for x in leaves]
-    arrays = [x for x, a in zip(leaves, is_array) if a]
-
-    def rebuild(new_arrays):
-        it = iter(new_arrays)
-        return treedef.unflatten([next(it) if a else x for x, a in zip(leaves, is_array)])
-
-    return arrays, rebuild
-
-
-def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, config, batch_shape, dtype,
+def _pass_core(pkin, q0, path_t, quats_t, phase, velocity_fn, dt, params, config, batch_shape, dtype,
                store_trajectory):
     """The scan shared by the single and the batched pass; entries have shape ``batch_shape``.
 
-    The chain's frames (:func:`~jaxhybrid.pose_kinematics.pose_frames_lists`) at the current joints
+    The chain's frames (:func:`~jaxhybrid.pose_kinematics.pose_frames`) at the current joints
     travel in the scan carry: each step computes them once, for the next step. Computed inside the
     step instead, XLA:CPU fused the cheap chain arithmetic into every one of their ~150 consumers
     (the Gram entries, the Cholesky pivots, the residual), which doubled the step's arithmetic (measured
@@ -298,13 +278,11 @@ def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, confi
 
     ``path_t``: (N, 3[, H]) and ``quats_t``: (N, 4[, H]) with the batch (if any) on the last axis.
     """
-    full = lambda x: jnp.full(batch_shape, x, dtype) if isinstance(x, float) else jnp.broadcast_to(x, batch_shape)  # noqa: E731
     weight = params.orientation_weight.astype(dtype)
+    row_weight = jnp.stack([jnp.ones((), dtype)] * 3 + [weight] * 3)
 
-    def pose(frames):
-        jac = pose_jacobian_from_frames(pkin, frames)
-        return ([full(x) for x in frames.pos], [[full(x) for x in row] for row in frames.rot],
-                [[full(x) for x in row] for row in jac])
+    def entries(x):  # (K, *batch) array -> K entries of the batch shape
+        return [jnp.broadcast_to(x[k], batch_shape) for k in range(x.shape[0])]
 
     def sin2_half_angle(target_q, cur_q):  # |vec(target * conj(cur))|^2 = sin^2(angle / 2)
         conj = [cur_q[0], -cur_q[1], -cur_q[2], -cur_q[3]]
@@ -312,9 +290,11 @@ def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, confi
         return d[1] * d[1] + d[2] * d[2] + d[3] * d[3]
 
     def step(carry, xs):
-        qs, frames, u, min_sigma, max_err2, max_sin2, max_viol, max_lam2 = carry
+        q, frames, u, min_sigma, max_err2, max_sin2, max_viol, max_lam2 = carry
         target, prev_target, target_q, prev_target_q, s = xs
-        pos, rot, jac = pose(rebuild(frames))
+        pos = entries(frames.pos)
+        rot = [entries(frames.rot[r]) for r in range(3)]
+        jac = pose_jacobian_from_frames(pkin, frames)
         cur_q = _hand_quat(rot)
         err2 = _lsum([(pos[k] - prev_target[k]) ** 2 for k in range(3)])
         sin2 = sin2_half_angle([prev_target_q[k] for k in range(4)], cur_q)
@@ -322,33 +302,33 @@ def _pass_core(pkin, qs0, path_t, quats_t, phase, velocity_fn, dt, params, confi
             r_pos = [target[k] - pos[k] for k in range(3)]
             conj = [cur_q[0], -cur_q[1], -cur_q[2], -cur_q[3]]
         else:
-            r_pos = [target[k] - prev_target[k] for k in range(3)]
+            r_pos = [jnp.broadcast_to(target[k] - prev_target[k], batch_shape) for k in range(3)]
             conj = [prev_target_q[0], -prev_target_q[1], -prev_target_q[2], -prev_target_q[3]]
         r_rot = quat_log_entries(quat_multiply_entries([target_q[k] for k in range(4)], conj))
-        rows = jac[:3] + [[x * weight for x in row] for row in jac[3:]]
-        r = r_pos + [x * weight for x in r_rot]
-        v = velocity_fn(s, qs)
+        nb = len(batch_shape)
+        rows = jac * row_weight.reshape((6,) + (1,) * (nb + 1))
+        r = jnp.stack(r_pos + [jnp.broadcast_to(x * weight, batch_shape) for x in r_rot])
+        v = velocity_fn(s, q)
         dq, sigma, lam2, u = pose_dls_step(rows, r, v, dt, params, u, config.num_power_iter)
-        q_new = [a + b for a, b in zip(qs, dq)]
-        carry = (q_new, _split_constants(pose_frames_lists(pkin, q_new))[0], u, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2), jnp.maximum(max_sin2, sin2),
-                 jnp.maximum(max_viol, _violation(pkin, q_new)), jnp.maximum(max_lam2, lam2))
+        q_new = q + dq
+        carry = (q_new, pose_frames(pkin, q_new), u, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
+                 jnp.maximum(max_sin2, sin2), jnp.maximum(max_viol, _violation(pkin, q_new)),
+                 jnp.maximum(max_lam2, lam2))
         return carry, (q_new if store_trajectory else None)
 
     u0 = [jnp.full(batch_shape, 1.0 / np.sqrt(6.0), dtype) for _ in range(6)]
-    frames0, rebuild = _split_constants(pose_frames_lists(pkin, qs0))
-    init = (qs0, frames0, u0, jnp.full(batch_shape, jnp.inf, dtype), jnp.zeros(batch_shape, dtype),
-            jnp.zeros(batch_shape, dtype), _violation(pkin, qs0), jnp.zeros(batch_shape, dtype))
+    init = (q0, pose_frames(pkin, q0), u0, jnp.full(batch_shape, jnp.inf, dtype), jnp.zeros(batch_shape, dtype),
+            jnp.zeros(batch_shape, dtype), _violation(pkin, q0), jnp.zeros(batch_shape, dtype))
     xs = (path_t[1:], path_t[:-1], quats_t[1:], quats_t[:-1], phase[1:])
-    (qs, frames, _, min_sigma, max_err2, max_sin2, max_viol, max_lam2), hist = jax.lax.scan(step, init, xs)
-    frames = rebuild(frames)
-    pos, rot = [full(x) for x in frames.pos], [[full(x) for x in row] for row in frames.rot]
+    (q, frames, _, min_sigma, max_err2, max_sin2, max_viol, max_lam2), hist = jax.lax.scan(step, init, xs)
+    pos, rot = entries(frames.pos), [entries(frames.rot[r]) for r in range(3)]
     quat = _hand_quat(rot)
     sign = jnp.where(quat[0] < 0, -1.0, 1.0)
     quat = [x * sign for x in quat]
     final_err2 = _lsum([(pos[k] - path_t[-1][k]) ** 2 for k in range(3)])
     final_sin2 = sin2_half_angle([quats_t[-1][k] for k in range(4)], quat)
     angle = lambda s2: 2.0 * jnp.arcsin(jnp.sqrt(jnp.clip(s2, 0.0, 1.0)))  # noqa: E731
-    return dict(qs=qs, hist=hist, pos=pos, quat=quat, final_error=jnp.sqrt(final_err2),
+    return dict(q=q, hist=hist, pos=pos, quat=quat, final_error=jnp.sqrt(final_err2),
                 final_angle_error=angle(final_sin2), max_error=jnp.sqrt(jnp.maximum(max_err2, final_err2)),
                 max_angle_error=angle(jnp.maximum(max_sin2, final_sin2)), min_sigma=min_sigma,
                 max_limit_violation=max_viol, max_damping=jnp.sqrt(max_lam2))
@@ -382,11 +362,10 @@ def pose_ik_pass(pkin: PoseKinematics, q0, path, quats, theta, nullspace, phase,
     q0, path, quats, phase = jnp.asarray(q0), jnp.asarray(path), jnp.asarray(quats), jnp.asarray(phase)
     dtype = jnp.result_type(q0, path, quats)
     q0, path, quats = q0.astype(dtype), path.astype(dtype), quats.astype(dtype)
-    velocity_fn = lambda s, qs: list(nullspace.velocity(theta, s, jnp.stack(qs)).astype(dtype))  # noqa: E731
-    out = _pass_core(pkin, [q0[i] for i in range(q0.shape[0])], path, quats, phase, velocity_fn, dt, params, config,
-                     (), dtype, store_trajectory)
-    traj = jnp.concatenate([q0[None], jnp.stack(out["hist"], axis=-1)], axis=0) if store_trajectory else None
-    return PoseIKResult(q_final=jnp.stack(out["qs"]), q=traj, ee_final=jnp.stack(out["pos"]),
+    velocity_fn = lambda s, q: nullspace.velocity(theta, s, q).astype(dtype)  # noqa: E731
+    out = _pass_core(pkin, q0, path, quats, phase, velocity_fn, dt, params, config, (), dtype, store_trajectory)
+    traj = jnp.concatenate([q0[None], out["hist"]], axis=0) if store_trajectory else None
+    return PoseIKResult(q_final=out["q"], q=traj, ee_final=jnp.stack(out["pos"]),
                         quat_final=jnp.stack(out["quat"]), final_error=out["final_error"],
                         final_angle_error=out["final_angle_error"], max_error=out["max_error"],
                         max_angle_error=out["max_angle_error"], min_sigma=out["min_sigma"],
@@ -420,10 +399,9 @@ def pose_ik_pass_batch(pkin: PoseKinematics, q0, path, quats, thetas, nullspace,
     quats_t = (jnp.transpose(quats, (1, 2, 0)) if quats.ndim == 3 else quats).astype(dtype)
     theta_t = thetas.T.astype(dtype)
     velocity = jax.vmap(nullspace.velocity, in_axes=(1, None, 1), out_axes=1)
-    velocity_fn = lambda s, qs: list(velocity(theta_t, s, jnp.stack(qs)).astype(dtype))  # noqa: E731
-    out = _pass_core(pkin, [q[i] for i in range(q.shape[0])], path_t, quats_t, phase, velocity_fn, dt, params, config,
-                     (num,), dtype, False)
-    return PoseIKResult(q_final=jnp.stack(out["qs"], axis=-1), q=None, ee_final=jnp.stack(out["pos"], axis=-1),
+    velocity_fn = lambda s, q: velocity(theta_t, s, q).astype(dtype)  # noqa: E731
+    out = _pass_core(pkin, q, path_t, quats_t, phase, velocity_fn, dt, params, config, (num,), dtype, False)
+    return PoseIKResult(q_final=out["q"].T, q=None, ee_final=jnp.stack(out["pos"], axis=-1),
                         quat_final=jnp.stack(out["quat"], axis=-1), final_error=out["final_error"],
                         final_angle_error=out["final_angle_error"], max_error=out["max_error"],
                         max_angle_error=out["max_angle_error"], min_sigma=out["min_sigma"],
@@ -481,17 +459,14 @@ def pose_ik_increments(pkin: PoseKinematics, q_prev, r_pos, r_rot, null_vel, dt,
                                           f" (the states of q_prev), got {arr.shape}")
     dtype = jnp.result_type(q_prev, r_pos, r_rot)
     batch = q_prev.shape[:1]
-    full = lambda x: jnp.full(batch, x, dtype) if isinstance(x, float) else x.astype(dtype)  # noqa: E731
     weight = params.orientation_weight.astype(dtype)
-    qs = [q_prev[:, i].astype(dtype) for i in range(dofs)]
-    _, _, jac = fk_pose_jacobian_lists(pkin, qs)
-    jac = [[full(x) for x in row] for row in jac]
-    rows = jac[:3] + [[x * weight for x in row] for row in jac[3:]]
-    r = [r_pos[:, k].astype(dtype) for k in range(3)] + [r_rot[:, k].astype(dtype) * weight for k in range(3)]
-    v = [null_vel[:, i].astype(dtype) for i in range(dofs)]
+    _, _, jac = fk_pose_jacobian(pkin, q_prev.astype(dtype).T)
+    row_weight = jnp.stack([jnp.ones((), dtype)] * 3 + [weight] * 3)
+    rows = jac * row_weight[:, None, None]
+    r = jnp.concatenate([r_pos.astype(dtype).T, r_rot.astype(dtype).T * weight], axis=0)
     u0 = [jnp.full(batch, 1.0 / np.sqrt(6.0), dtype) for _ in range(6)]
-    dq, sigma, _, _ = pose_dls_step(rows, r, v, dt, params, u0, num_power_iter)
-    return jnp.stack(dq, axis=-1), sigma
+    dq, sigma, _, _ = pose_dls_step(rows, r, null_vel.astype(dtype).T, dt, params, u0, num_power_iter)
+    return dq.T, sigma
 
 
 # ---------------------------------------------------------------- eager validation

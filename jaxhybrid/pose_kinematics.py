@@ -13,10 +13,9 @@ angular velocity in the world frame). The constant :math:`C_{ee}` (the end-effec
 last joint frame after its motion) is computed on the host, once, from MuJoCo C's forward
 kinematics at one posture; it does not depend on q.
 
-The kernel :func:`fk_pose_jacobian_lists` repeats the arithmetic of
-:func:`jaxhybrid.kinematics.fk_jacobian_lists` operation for operation, so the position and its
-rows are bit-identical to the chain backend's (tested), and works on per-joint entries of any
-common batch shape like it.
+:func:`pose_frames` extends the chain walk of :func:`jaxhybrid.kinematics.chain_frames` (the same
+arithmetic, so the position and its rows are the chain backend's, tested) and works on joint-major
+``q`` (D, *B) of any batch shape like it; the program does not grow with D.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxhybrid.kinematics import ChainKinematics, _add, _mul, _sub, _values, chain_frames
+from jaxhybrid.kinematics import ChainKinematics, _expand, _matmul, chain_frames, position_rows
 from jaxhybrid.quaternion import matrix_entries_to_quat, positive_hemisphere
 
 
@@ -65,7 +64,13 @@ class PoseKinematics:
 
     def fk_pose(self, q: jax.Array) -> tuple[jax.Array, jax.Array]:
         """End-effector position (3,) and orientation (4,) wxyz with w >= 0 at ``q`` (D,)."""
-        pos, rot, _ = self.fk_pose_and_jacobian(q)
+        q = jnp.asarray(q)
+        if q.shape != (self.num_dofs,):
+            from jaxhybrid.errors import InvalidInputError
+
+            raise InvalidInputError("q", f"expected shape ({self.num_dofs},), got {q.shape}")
+        frames = pose_frames(self, q)
+        pos, rot = frames.pos, frames.rot
         return pos, positive_hemisphere(jnp.stack(matrix_entries_to_quat([[rot[r, c] for c in range(3)] for r in range(3)])))
 
     def pose_jacobian(self, q: jax.Array) -> jax.Array:
@@ -79,78 +84,51 @@ class PoseKinematics:
             from jaxhybrid.errors import InvalidInputError
 
             raise InvalidInputError("q", f"expected shape ({self.num_dofs},), got {q.shape}")
-        qs = [q[i] for i in range(self.num_dofs)]
-        pos, rot, jac = fk_pose_jacobian_lists(self, qs)
-        full = lambda x: jnp.full(q.shape[1:], x, q.dtype) if isinstance(x, float) else x.astype(q.dtype)  # noqa: E731
-        return (jnp.stack([full(x) for x in pos]), jnp.stack([jnp.stack([full(x) for x in r]) for r in rot]),
-                jnp.stack([jnp.stack([full(x) for x in r]) for r in jac]))
+        return fk_pose_jacobian(self, q)
 
 
 jax.tree_util.register_dataclass(PoseKinematics)
 
 
 class PoseFrames(NamedTuple):
-    """What the pose and the 6-row Jacobian are made from, on per-joint entries (no Jacobian yet).
+    """What the pose and the 6-row Jacobian are made from, joint-major and batch-last.
 
     Attributes:
-        axes: D lists of 3 entries, each joint's world axis.
-        anchors: D lists of 3 entries, each joint's world anchor.
-        pos: 3 entries, the end-effector position.
-        rot: 3x3 nested entries, the end-effector rotation (world frame).
+        axes: (D, 3, *B) each joint's world axis.
+        anchors: (D, 3, *B) each joint's world anchor.
+        pos: (3, *B) the end-effector position.
+        rot: (3, 3, *B) the end-effector rotation (world frame).
     """
 
-    axes: list
-    anchors: list
-    pos: list
-    rot: list
+    axes: jax.Array
+    anchors: jax.Array
+    pos: jax.Array
+    rot: jax.Array
 
 
-def pose_frames_lists(pkin: PoseKinematics, qs: list) -> PoseFrames:
-    """The chain walk and the end-effector pose on per-joint entries (first half of the kernel).
+def pose_frames(pkin: PoseKinematics, q: jax.Array) -> PoseFrames:
+    """The chain walk and the end-effector pose at joint-major ``q`` (D, *B).
 
-    A loop that carries these entries from step to step (instead of recomputing them in every
+    A loop that carries these arrays from step to step (instead of recomputing them in every
     consumer) evaluates the chain once per step; :func:`pose_jacobian_from_frames` assembles the
     rows from them.
     """
-    kin = pkin.chain
-    ee_c, ee_r = _values(kin.ee_local), _values(pkin.ee_rot)
-    axes, anchors, rot_m, pos_m = chain_frames(kin, qs)  # the walk of kinematics.fk_jacobian_lists
-    p_ee = [_add(pos_m[r], *[_mul(rot_m[r][k], ee_c[k]) for k in range(3)]) for r in range(3)]
-    r_ee = [[_add(*[_mul(rot_m[r][k], ee_r[k][c]) for k in range(3)]) for c in range(3)] for r in range(3)]
-    return PoseFrames(axes=axes, anchors=anchors, pos=p_ee, rot=r_ee)
+    f = chain_frames(pkin.chain, q)
+    rot = _matmul(f.rot, jnp.asarray(pkin.ee_rot, q.dtype), q.ndim - 1)
+    return PoseFrames(axes=f.axes, anchors=f.anchors, pos=f.ee_pos, rot=rot)
 
 
-def pose_jacobian_from_frames(pkin: PoseKinematics, frames: PoseFrames) -> list:
-    """The 6 rows of D entries of the geometric Jacobian from :func:`pose_frames_lists`' entries."""
-    kin = pkin.chain
-    p_ee = frames.pos
-    jac = [[None] * kin.num_dofs for _ in range(6)]
-    for i, kind in enumerate(kin.joint_types):
-        z = frames.axes[i]
-        if kind == "hinge":
-            d = [_sub(p_ee[r], frames.anchors[i][r]) for r in range(3)]
-            col = [_sub(_mul(z[1], d[2]), _mul(z[2], d[1])),
-                   _sub(_mul(z[2], d[0]), _mul(z[0], d[2])),
-                   _sub(_mul(z[0], d[1]), _mul(z[1], d[0]))] + list(z)
-        else:
-            col = list(z) + [0.0, 0.0, 0.0]
-        for r in range(6):
-            jac[r][i] = col[r]
-    return jac
+def pose_jacobian_from_frames(pkin: PoseKinematics, frames: PoseFrames) -> jax.Array:
+    """The (6, D, *B) geometric Jacobian from :func:`pose_frames`' arrays (rows jacp, jacr)."""
+    lin = position_rows(pkin.chain, frames.axes, frames.anchors, frames.pos)
+    hinge = _expand(jnp.asarray(pkin.chain.hinge_mask), frames.axes.ndim - 1)
+    ang = jnp.swapaxes(jnp.where(hinge, frames.axes, 0.0), 0, 1)
+    return jnp.concatenate([lin, ang], axis=0)
 
 
-def fk_pose_jacobian_lists(pkin: PoseKinematics, qs: list) -> tuple[list, list, list]:
-    """Pose and 6-row Jacobian on per-joint entries (the kernel of every batch layout).
-
-    Args:
-        pkin: the chain with its end-effector orientation.
-        qs: D arrays of a common (batch) shape, ``qs[i]`` the value of joint i.
-
-    Returns:
-        ``(pos, rot, jac)``: 3 entries, 3x3 nested entries, 6 rows of D entries (arrays of the batch
-        shape, or Python floats for constant entries).
-    """
-    frames = pose_frames_lists(pkin, qs)
+def fk_pose_jacobian(pkin: PoseKinematics, q: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Position (3, *B), rotation (3, 3, *B) and 6-row Jacobian (6, D, *B) at ``q`` (D, *B)."""
+    frames = pose_frames(pkin, q)
     return frames.pos, frames.rot, pose_jacobian_from_frames(pkin, frames)
 
 

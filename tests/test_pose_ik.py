@@ -137,9 +137,8 @@ def test_dls_step_against_numpy_near_a_singularity(x64):
         sing = np.array([1.0, 0.8, 0.6, 0.5, 0.3, smallest])
         jac = u @ np.diag(sing) @ vt[:6]
         r, v = rng.normal(size=6) * 0.01, rng.normal(size=7)
-        rows = [[jnp.asarray(jac[k, i]) for i in range(7)] for k in range(6)]
         u0 = [jnp.asarray(1.0 / np.sqrt(6.0))] * 6
-        dq, sigma, lam2, _ = pose_ik.pose_dls_step(rows, [jnp.asarray(x) for x in r], [jnp.asarray(x) for x in v],
+        dq, sigma, lam2, _ = pose_ik.pose_dls_step(jnp.asarray(jac), jnp.asarray(r), jnp.asarray(v),
                                                    0.1, params, u0, num_power_iter=30)
         sig = np.sqrt(np.linalg.eigvalsh(jac @ jac.T)[0])
         np.testing.assert_allclose(sigma, sig, rtol=1e-8)
@@ -147,7 +146,7 @@ def test_dls_step_against_numpy_near_a_singularity(x64):
         np.testing.assert_allclose(lam2, lam2_ref, atol=1e-12)
         pinv = jac.T @ np.linalg.inv(jac @ jac.T + lam2_ref * np.eye(6))
         ref = pinv @ r + (np.eye(7) - pinv @ jac) @ v * 0.1
-        np.testing.assert_allclose(np.array([float(x) for x in dq]), ref, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(dq), ref, atol=1e-12)
         assert (lam2_ref > 0) == (smallest < 0.04)
 
 
