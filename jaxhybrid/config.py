@@ -112,14 +112,14 @@ class IKConfig:
 
 @dataclass
 class GradientConfig:
-    enabled: bool = True
+    enabled: bool = False  # opt-in: or name it in methods=[...]
     learning_rate: float = 0.01
     num_steps: int = 250
 
 
 @dataclass
 class CmaesConfig:
-    enabled: bool = True
+    enabled: bool = False  # opt-in: or name it in methods=[...]
     sigma0: float = 0.01
     population: int = 32
 

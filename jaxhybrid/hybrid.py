@@ -412,10 +412,10 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
                                 demo_weights=weights)
     infos = (cart_info, joint_info)
     if quats is None:
-        x0, quat0 = kin.fk(q0), None
+        x0, quat0 = _fk_jit(kin, q0), None
     else:
-        x0, quat0 = kin.fk_pose(q0)
-    model = _assemble(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
+        x0, quat0 = _fk_pose_jit(kin, q0)
+    model = _assemble_jit(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
                       jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0,
                       pose_data=None if quats is None else cart_data, quat_center=center)
     model = model._replace(cone=cone_model)
@@ -428,6 +428,10 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
 #: One jitted :func:`fit_prob_dmp` shared by every eager caller (compiled once per shapes and settings).
 _fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
 _pose_coordinates_jit = jax.jit(pose_coordinates)
+#: The goal-independent precomputation as one program (eagerly it was ~50 small compiles, ~6 s cold).
+_assemble_jit = jax.jit(lambda *args, **kwargs: _assemble(*args, **kwargs))
+_fk_jit = jax.jit(lambda kin, q: kin.fk(q))
+_fk_pose_jit = jax.jit(lambda kin, q: kin.fk_pose(q))
 _pose_coordinates_at_jit = jax.jit(pose_coordinates_at)
 
 

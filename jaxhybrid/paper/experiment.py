@@ -38,7 +38,8 @@ from jaxhybrid.paper.teacher import coman_teacher
 #: The schema's defaults (:class:`jaxhybrid.config.RunConfig`): the paper's hand-shake on COMAN.
 DEFAULTS = defaults()
 #: The settings the paper's experiment reads (the command line hands it only these).
-PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik", "seed", "figures", "media")
+PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "methods", "nullspace", "cost", "ik", "seed", "figures",
+              "media")
 #: Settings that change only what is drawn, not any result (left out of the checkpoint's hash).
 OUTPUT_ONLY_KEYS = ("figures", "media")
 #: The run folder's checkpoint (see :mod:`jaxhybrid.checkpoint`).
@@ -160,10 +161,13 @@ def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = _log.in
     t_start = time.perf_counter()
     goals = jnp.asarray(hybrid.check_goals(cfg["task"]["goals"], "task.goals").reshape(-1, 3), jnp.float32)
     opt = cfg["optimizer"]
-    sconfig = SearchConfig(int(opt["num_rollouts"]), int(opt["chunk"]), str(opt["weighting"]))
     num_updates = int(opt["num_updates"])
-    if num_updates % sconfig.num_updates:
-        raise InvalidInputError("optimizer.chunk", f"must divide optimizer.num_updates={num_updates}")
+    sconfig = SearchConfig(int(opt["num_rollouts"]), int(opt["chunk"]), str(opt["weighting"]))
+    chunk = search_chunk_size(num_updates, sconfig.num_updates)
+    if chunk != sconfig.num_updates:
+        _log.info("optimizer.chunk=%d does not divide optimizer.num_updates=%d: using chunks of %d updates",
+                  sconfig.num_updates, num_updates, chunk)
+        sconfig = SearchConfig(sconfig.num_rollouts, chunk, sconfig.weighting)
 
     # validate every setting before any expensive work
     robot = make_robot(cfg)
@@ -203,56 +207,98 @@ def config_hash(cfg: dict | None) -> str:
     return checkpoint.config_hash({k: full[k] for k in PAPER_KEYS if k not in OUTPUT_ONLY_KEYS})
 
 
+def traced_constants(st: Stage) -> tuple:
+    """``(kin, model, params, sparams)``: the arrays every stage function takes as a jit *argument*.
+
+    The chain's constants, the fitted model and the numeric settings (gamma, d_floor, the IK
+    damping, c, Sigma_eps) are never closure constants: another goal, another robot of the same
+    joint layout, or a multirun over c or gamma runs the same compiled program (or finds it in the
+    persistent cache). Static settings (null-space class, HybridConfig, SearchConfig) stay closed.
+    """
+    return (st.kin, st.model, st.params, st.sparams)
+
+
 def stage_functions(st: Stage) -> dict:
     """Every function :func:`optimise` compiles, with arguments of the shapes it is compiled for.
+
+    Every function takes :func:`traced_constants` as its first argument.
 
     Returns:
         name -> ``(fn, args)`` for ``baseline``, ``search`` (one chunk of updates, goals x runs),
         ``gradient`` and ``cmaes`` (when enabled) and ``evaluation`` (every scored or drawn
         rollout in one call). ``experiments/benchmarks/bench_compile.py`` compiles these.
     """
-    cfg, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
-    out = {"baseline": (jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig)), (problems,))}
-    theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
-    one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
+    cfg, sconfig, num_updates, nspace, hconfig, num_runs, num_goals, problems = st.cfg, st.sconfig, st.num_updates, st.nspace, st.hconfig, st.num_runs, st.num_goals, st.problems
+    consts = traced_constants(st)
 
-    def search_chunk(keys, thetas, problems):
+    def baseline(consts, problems):
+        kin, model, params, _ = consts
+        return jax.vmap(lambda p: hybrid.baseline(kin, model, p, nspace, params, hconfig))(problems)
+
+    out = {"baseline": (baseline, (consts, problems))}
+    theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
+
+    def search_chunk(consts, keys, thetas, problems):
+        kin, model, params, sparams = consts
+        one = make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig)
         return jax.vmap(jax.vmap(one, in_axes=(0, 0, None)), in_axes=(0, 0, 0))(keys, thetas, problems)
 
     key = jax.random.key(int(cfg["seed"]))
     num_chunks = num_updates // sconfig.num_updates
     keys = jax.random.split(key, num_chunks * num_goals * num_runs).reshape(num_chunks, num_goals, num_runs)
-    out["search"] = (search_chunk, (keys[0], theta0, problems))
+    out["search"] = (search_chunk, (consts, keys[0], theta0, problems))
     g_cfg, e_cfg = cfg["gradient"], cfg["cmaes"]
-    if g_cfg["enabled"]:
+    if method_enabled(cfg, "gradient"):
         steps = int(g_cfg["num_steps"])
+        lr = float(g_cfg["learning_rate"])
 
-        def grad_all(problems):
+        def grad_all(consts, problems):
+            kin, model, params, _ = consts
+
             def one(problem):
                 fn = lambda th: hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig).cost.total  # noqa: E731
-                return run_gradient(fn, jnp.zeros(nspace.num_params), optax.adam(float(g_cfg["learning_rate"])), steps)
+                return run_gradient(fn, jnp.zeros(nspace.num_params), optax.adam(lr), steps)
             return jax.vmap(one)(problems)
 
-        out["gradient"] = (grad_all, (problems,))
-    if e_cfg["enabled"]:
+        out["gradient"] = (grad_all, (consts, problems))
+    if method_enabled(cfg, "cmaes"):
         from jaxhybrid.cmaes import run_cmaes
 
-        def cma_all(keys, problems):
+        def cma_all(consts, keys, problems):
+            kin, model, params, _ = consts
+
             def one(key, problem):
                 fn = lambda th: hybrid.batch_cost(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
                 return run_cmaes(key, fn, jnp.zeros(nspace.num_params), sigma0=float(e_cfg["sigma0"]),
                                  population_size=int(e_cfg["population"]), num_generations=num_updates)
             return jax.vmap(one)(keys, problems)
 
-        out["cmaes"] = (cma_all, (jax.random.split(jax.random.fold_in(key, 1), num_goals), problems))
+        out["cmaes"] = (cma_all, (consts, jax.random.split(jax.random.fold_in(key, 1), num_goals), problems))
 
-    def rollout_fn(problem, th):
-        return hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig)
+    def evaluation(consts, problems, thetas):
+        kin, model, params, _ = consts
+        rollout = lambda problem, th: hybrid.evaluate_rollout(kin, model, problem, th, nspace, params, hconfig)  # noqa: E731
+        return jax.vmap(jax.vmap(rollout, in_axes=(None, 0)), in_axes=(0, 0))(problems, thetas)
 
     # per goal: the R search runs, theta = 0, the gradient's and CMA-ES's theta, 6 of run 0's history
     batch = jnp.zeros((num_goals, num_runs + 3 + len(evolution_updates(num_updates)), nspace.num_params), jnp.float32)
-    out["evaluation"] = (jax.vmap(jax.vmap(rollout_fn, in_axes=(None, 0)), in_axes=(0, 0)), (problems, batch))
+    out["evaluation"] = (evaluation, (consts, problems, batch))
     return out
+
+
+def search_chunk_size(num_updates: int, chunk: int) -> int:
+    """The largest number of updates per compiled call that is at most ``chunk`` and divides
+    ``num_updates`` (one program serves every call; a checkpoint is written after each)."""
+    chunk = max(1, min(int(chunk), int(num_updates)))
+    while num_updates % chunk:
+        chunk -= 1
+    return chunk
+
+
+def method_enabled(cfg: dict, name: str) -> bool:
+    """Whether the paper experiment runs the ``gradient`` / ``cmaes`` variant: opt-in, by naming it in
+    ``methods`` (``methods=[hybrid,theta0,joint_prior,gradient]``) or by ``<name>.enabled=true``."""
+    return bool(cfg[name]["enabled"]) or name in list(cfg.get("methods") or ())
 
 
 def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
@@ -282,6 +328,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     key = jax.random.key(int(cfg["seed"]))
     num_chunks = num_updates // sconfig.num_updates
     keys = jax.random.split(key, num_chunks * num_goals * num_runs).reshape(num_chunks, num_goals, num_runs)
+    consts = traced_constants(st)
     rec = ck_stages.get("search", {})
     start = int(rec.get("chunk", 0))
     theta, done_trace = theta0, None
@@ -294,14 +341,14 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
         progress(f"[resume] search from update {start * sconfig.num_updates}/{num_updates} ({st.checkpoint_path})")
     c_search, w_search = float(rec.get("compile_s", 0.0)), float(rec.get("wall_s", 0.0))
     if start < num_chunks:
-        compiled, c_search = progress_.compile_call(search_chunk, keys[0], theta0, problems, label="search")
+        compiled, c_search = progress_.compile_call(search_chunk, consts, keys[0], theta0, problems, label="search")
         progress(f"[search] compiled in {c_search:.1f} s: {num_goals} goals x {num_runs} runs x "
                  f"{sconfig.num_rollouts + 1} rollouts x {sconfig.num_updates} updates per call")
         t0 = time.perf_counter()
         with progress_.bar(num_updates, "search", unit="update") as bar:
             bar.update(start * sconfig.num_updates)
             for i in range(start, num_chunks):
-                theta, tr = progress_.call(compiled, keys[i], theta, problems)
+                theta, tr = progress_.call(compiled, consts, keys[i], theta, problems)
                 tr = jax.device_get(tr)
                 done_trace = tr if done_trace is None else jax.tree.map(
                     lambda a, b: np.concatenate([a, b], axis=2), done_trace, tr)
@@ -335,7 +382,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
 
     # ---- every rollout that is scored or drawn, in one compiled call: per goal the R search runs,
     # theta = 0, the gradient's and CMA-ES's theta, and 6 thetas of run 0's history (Fig. 4)
-    eval_runs = jax.jit(fns["evaluation"][0])  # goals x thetas
+    eval_runs = partial(jax.jit(fns["evaluation"][0]), consts)  # goals x thetas
     eval_goals = jax.jit(jax.vmap(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params, hconfig)))
     pick = evolution_updates(num_updates)
     zeros = jnp.zeros((num_goals, 1, nspace.num_params), jnp.float32)
@@ -344,8 +391,8 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
         extra.append(jnp.asarray(run[0])[:, None] if run is not None else zeros)
     batch = jnp.concatenate([theta, *extra, jnp.asarray(theta_hist[:, 0, pick])], axis=1)
     t0 = time.perf_counter()
-    compiled_eval, c_eval = progress_.compile_call(fns["evaluation"][0], problems, batch, label="evaluation")
-    allres = progress_.call(compiled_eval, problems, batch)
+    compiled_eval, c_eval = progress_.compile_call(fns["evaluation"][0], consts, problems, batch, label="evaluation")
+    allres = progress_.call(compiled_eval, consts, problems, batch)
     w_eval = time.perf_counter() - t0 - c_eval
     part = lambda lo, hi: jax.tree.map(lambda a: a[:, lo:hi], allres)  # noqa: E731
     final = part(0, num_runs)
