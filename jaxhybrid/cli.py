@@ -523,9 +523,17 @@ def check_override_keys(overrides) -> None:
 def main(argv=None) -> None:
     """Entry point of the ``jaxhybrid`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+    if argv and argv[0] not in ("-h", "--help") and argv[0] not in COMMANDS:
+        import difflib
+
+        close = difflib.get_close_matches(argv[0], list(COMMANDS), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        print(f"error: unknown command '{argv[0]}'{hint} (commands: {', '.join(COMMANDS)}; jaxhybrid --help)",
+              file=sys.stderr)
+        raise SystemExit(2)
+    if not argv or argv[0] in ("-h", "--help"):
         print(__doc__.strip())
-        raise SystemExit(0 if not argv or argv[0] in ("-h", "--help") else 2)
+        raise SystemExit(0)
     command, rest = argv[0], argv[1:]
     os.environ.setdefault("MPLBACKEND", "Agg")
     _register()

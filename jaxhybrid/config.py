@@ -53,18 +53,19 @@ class DemosConfig:
 @dataclass
 class TaskConfig:
     name: str = "handshake"
-    goals: List[List[float]] = field(default_factory=lambda: [[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]])
+    # goals: a list of [x, y, z] (integers are valid coordinates); checked by jaxhybrid.hybrid.check_goals
+    goals: List[Any] = field(default_factory=lambda: [[0.35, -0.2, 0.2], [0.15, -0.15, 0.1]])
     tau: Optional[float] = 7.0  # null: the mean demonstration duration
     num_steps: int = 700
     # the scripted teacher (demos.kind=teacher): its demos scatter around demo_goal
-    demo_goal: List[float] = field(default_factory=lambda: [0.25, -0.20, 0.15])
+    demo_goal: List[Any] = field(default_factory=lambda: [0.25, -0.20, 0.15])
     spread: float = 0.04
     num_demos: int = 4
     demo_seed: int = 0
     # full-pose tasks (position + hand orientation; jaxhybrid.qdmp, jaxhybrid.pose_ik)
     orientation: bool = False
     orientation_weight: float = 0.5  # m/rad, weight of the orientation rows of the 6-D IK
-    goal_quats: Optional[List[List[float]]] = None  # one per goal (or one for all); null: the demos' mean final one
+    goal_quats: Optional[List[Any]] = None  # one per goal (or one for all); null: the demos' mean final one
     goal_quat_order: Optional[str] = None  # wxyz | xyzw: required with goal_quats (never guessed)
     goal_angle_tolerance_deg: float = 0.5  # a goal counts as reached within this angle (and cost.goal_tolerance)
     orientation_chart: str = "start"  # orientation DMP coordinates: start (one chart at the demos' start) | goal

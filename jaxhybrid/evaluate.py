@@ -213,13 +213,13 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     ctx = policy.context(settings)
     for name in methods:
         fn = _methods.get_method(name)
-        per_seed = jax.vmap(lambda mdl, prob, key: fn(ctx, mdl, prob, key), in_axes=(None, None, 0))
-        batched = jax.jit(jax.vmap(per_seed))
+        per_seed = jax.vmap(fn, in_axes=(None, None, None, 0))
+        batched = jax.jit(jax.vmap(per_seed, in_axes=(None, 0, 0, 0)))  # ctx is a traced argument
         t0 = time.perf_counter()
-        compiled = batched.lower(models, problems, keys).compile()
+        compiled = batched.lower(ctx, models, problems, keys).compile()
         c_s = time.perf_counter() - t0
         t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(models, problems, keys))
+        out = jax.block_until_ready(compiled(ctx, models, problems, keys))
         w_s = time.perf_counter() - t0
         out = jax.tree.map(np.asarray, jax.device_get(out))
         sc = score(out.q, out.ee, held_q[:, None], held_x[:, None], goals[:, None], lower, upper)

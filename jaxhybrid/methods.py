@@ -35,7 +35,7 @@ from jaxhybrid import hybrid
 from jaxhybrid.costs import CostParts
 from jaxhybrid.errors import InvalidInputError, UnknownNameError
 from jaxhybrid.gradient import run_gradient
-from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, run_search
 from jaxhybrid.tracking import ReferenceTracking
 
 _PRIORS = ("pdmp", "demos")
@@ -84,15 +84,55 @@ class MethodSettings:
             raise InvalidInputError("method.prior", f"must be one of {_PRIORS}, got {self.prior!r}")
 
 
+#: The numeric settings a jitted method receives as traced arguments (never baked into the program).
+TRACED_SETTINGS = ("c", "sigma_eps", "prior_gain", "learning_rate")
+
+
+def program_settings(settings: MethodSettings) -> MethodSettings:
+    """``settings`` with its :data:`TRACED_SETTINGS` replaced by placeholders: the part of the settings
+    that decides the compiled program (two settings that differ only in c or sigma_eps share it)."""
+    return dataclasses.replace(settings, **{k: 1.0 for k in TRACED_SETTINGS})
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class MethodContext:
-    """What a method needs besides the model and the problem (closed over, not traced as inputs)."""
+    """What a method needs besides the model and the problem.
+
+    A pytree: passed through ``jax.jit`` as an argument, the kinematics constants, the cost
+    parameters and the numeric settings (:data:`TRACED_SETTINGS`) are traced inputs, so another
+    robot of the same joint layout, another gamma or another c runs the same compiled program. The
+    null-space class, the :class:`~jaxhybrid.hybrid.HybridConfig` and the rest of the settings are
+    static. Methods read the numbers with :meth:`number`.
+    """
 
     kin: object
     nullspace: object
     params: hybrid.HybridParams
     config: hybrid.HybridConfig
     settings: MethodSettings
+    numbers: Any = None  # traced copies of TRACED_SETTINGS (set when the context is a jit argument)
+
+    def number(self, name: str):
+        """The numeric setting ``name`` (traced inside a jit that took this context as an argument)."""
+        if self.numbers is not None:
+            return self.numbers[name]
+        return getattr(self.settings, name)
+
+
+def _flatten_context(ctx: MethodContext):
+    numbers = ctx.numbers
+    if numbers is None:
+        numbers = {k: np.asarray(float(getattr(ctx.settings, k)), np.float32) for k in TRACED_SETTINGS}
+    return (ctx.kin, ctx.params, numbers), (ctx.nullspace, ctx.config, program_settings(ctx.settings))
+
+
+def _unflatten_context(aux, children):
+    kin, params, numbers = children
+    nullspace, config, settings = aux
+    return MethodContext(kin, nullspace, params, config, settings, numbers)
+
+
+jax.tree_util.register_pytree_node(MethodContext, _flatten_context, _unflatten_context)
 
 
 class AdaptResult(NamedTuple):
@@ -198,6 +238,17 @@ def _from_ik(base: hybrid.BaselineResult, problem, theta) -> AdaptResult:
                        goal_quat=problem.goal_quat)
 
 
+def search_params(ctx: MethodContext, dtype) -> SearchParams:
+    """The eq.-15 :class:`~jaxhybrid.search.SearchParams` of ``ctx`` (c and Sigma_eps = sigma_eps I, traced
+    when ``ctx`` is a jit argument; :class:`MethodSettings` validated them when it was built)."""
+    num = ctx.nullspace.num_params
+    c, sig = ctx.number("c"), ctx.number("sigma_eps")
+    if not isinstance(c, jax.Array) and not isinstance(sig, jax.Array):  # concrete: the validated constructor
+        out = make_search_params(num, c=c, sigma_eps=sig)
+        return jax.tree.map(lambda a: jnp.asarray(a, dtype), out)
+    return SearchParams(c=jnp.asarray(c, dtype), noise_chol=jnp.sqrt(jnp.asarray(sig, dtype)) * jnp.eye(num, dtype=dtype))
+
+
 def _zeros(ctx: MethodContext, model) -> jax.Array:
     return jnp.zeros((ctx.nullspace.num_params,), model.q_start.dtype)
 
@@ -219,7 +270,7 @@ def tracking_nullspace(ctx: MethodContext, model, problem, inner=None) -> Refere
     """The reference-tracking null-space motion of ``joint_prior`` (``inner``: a residual on top)."""
     dtype = model.q_start.dtype
     return ReferenceTracking(q_ref=joint_reference(model, problem, ctx.settings.prior, ctx.config),
-                             phase=model.joint.phase, gain=jnp.asarray(ctx.settings.prior_gain, dtype),
+                             phase=model.joint.phase, gain=jnp.asarray(ctx.number("prior_gain"), dtype),
                              dt=model.joint.params.dt, inner=inner)
 
 
@@ -231,8 +282,7 @@ def hybrid_search(ctx: MethodContext, model, problem, key) -> AdaptResult:
     """The paper: eq.-15 reward-weighted search from theta = 0, all H rollouts of an update in one call."""
     s = ctx.settings
     theta0 = _zeros(ctx, model)
-    sparams = make_search_params(ctx.nullspace.num_params, c=s.c, sigma_eps=s.sigma_eps)
-    sparams = jax.tree.map(lambda a: jnp.asarray(a, theta0.dtype), sparams)
+    sparams = search_params(ctx, theta0.dtype)
     cost = lambda th: hybrid.batch_cost_parts(ctx.kin, model, problem, th, ctx.nullspace, ctx.params, ctx.config)  # noqa: E731
     theta, trace = run_search(key, cost, theta0, sparams, SearchConfig(s.num_rollouts, s.num_updates, s.weighting))
     res = _from_rollout(_rollout(ctx, model, problem, theta), problem, theta, trace.cost[0], trace.cost)
@@ -272,7 +322,7 @@ def gradient(ctx: MethodContext, model, problem, key) -> AdaptResult:
     del key
     s = ctx.settings
     cost = lambda th: _rollout(ctx, model, problem, th, store_ik=False).cost.total  # noqa: E731
-    theta, trace = run_gradient(cost, _zeros(ctx, model), optax.adam(s.learning_rate), s.num_updates)
+    theta, trace = run_gradient(cost, _zeros(ctx, model), optax.adam(ctx.number("learning_rate")), s.num_updates)
     return _from_rollout(_rollout(ctx, model, problem, theta), problem, theta, trace.cost[0], trace.cost)
 
 

@@ -23,6 +23,7 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import warnings
 from pathlib import Path
@@ -329,12 +330,12 @@ class HybridPolicy:
         """The jitted method (cached): ``fn(model, problem, key)``, vmapped over goals if ``batched``."""
         settings = settings or self.settings
         fn = _methods.get_method(method)
-        cache_key = (method, settings, batched)
+        # the context (kinematics constants, cost parameters, c, sigma_eps, ...) is a traced argument:
+        # settings that differ only in those numbers share one compiled program
+        cache_key = (method, _methods.program_settings(settings), batched)
         if cache_key not in self._compiled:
-            ctx = self.context(settings)
-            one = lambda model, problem, key: fn(ctx, model, problem, key)  # noqa: E731
-            self._compiled[cache_key] = jax.jit(jax.vmap(one, in_axes=(None, 0, 0)) if batched else one)
-        return self._compiled[cache_key]
+            self._compiled[cache_key] = jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)) if batched else fn)
+        return functools.partial(self._compiled[cache_key], self.context(settings))
 
     def adapt(self, goal, key=None, *, start=None, method: str = "hybrid",
               settings: _methods.MethodSettings | None = None, goal_quat=None) -> _methods.AdaptResult:

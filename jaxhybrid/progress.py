@@ -146,6 +146,35 @@ def compile_call(fn: Callable, *args, label: str) -> tuple[Any, float]:
     return compiled, time.perf_counter() - t0
 
 
+def compile_many(stages: dict, *, label: str = "stages") -> dict:
+    """Compile several independent programs concurrently: ``{name: (fn, args)}`` -> ``{name: (compiled, seconds)}``.
+
+    Each is traced and lowered in turn (tracing holds the GIL), then all XLA compilations run at
+    once in a thread pool (XLA releases the GIL), so independent stages overlap on a multi-core
+    machine. ``seconds`` is each stage's own lower + compile time; one progress line covers them.
+    """
+    import concurrent.futures
+
+    import jax
+
+    def work():
+        lowered, t_lower = {}, {}
+        for name, (fn, args) in stages.items():
+            t0 = time.perf_counter()
+            lowered[name] = jax.jit(fn).lower(*args)
+            t_lower[name] = time.perf_counter() - t0
+
+        def one(name):
+            t0 = time.perf_counter()
+            return lowered[name].compile(), t_lower[name] + time.perf_counter() - t0
+
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(stages))) as pool:
+            futures = {name: pool.submit(one, name) for name in stages}
+            return {name: f.result() for name, f in futures.items()}
+
+    return call(work, label=f"compiling {label} ({', '.join(stages)})")
+
+
 def quiet_console(quiet: bool) -> None:
     """Hide (``quiet``) the INFO lines on the console; log files keep every level."""
     root = logging.getLogger()

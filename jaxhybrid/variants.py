@@ -149,7 +149,7 @@ def residual_nullspace(ctx, model, problem, s: ResidualSettings):
     inner = RBFVelocity(int(model.q_start.shape[-1]), s.num_basis)
     track = ReferenceTracking(q_ref=joint_reference(model, problem, ctx.settings.prior, ctx.config),
                               phase=jnp.linspace(0.0, 1.0, num, dtype=dtype),
-                              gain=jnp.asarray(ctx.settings.prior_gain, dtype), dt=model.joint.params.dt, inner=inner)
+                              gain=jnp.asarray(ctx.number("prior_gain"), dtype), dt=model.joint.params.dt, inner=inner)
     if s.limit_gain == 0:
         return track
     return LimitGuard(track, model.lower, model.upper, jnp.asarray(s.limit_gain, dtype),

@@ -89,8 +89,10 @@ def test_bad_settings_name_the_setting(files, capsys):
     assert "robot.path" in (d / "bad" / "error.txt").read_text()
     res = _jaxhybrid(["run", "seed=1.5"], cwd=d)
     assert res.returncode != 0 and "seed" in res.stderr
-    rc, out, _ = _refused(["nope"], capsys)
-    assert rc == 2 and "evaluate" in out
+    rc, out, err = _refused(["nope"], capsys)
+    assert rc == 2 and "evaluate" in err and "unknown command 'nope'" in err
+    rc, _, err = _refused(["runn"], capsys)  # a typo of a command gets the closest one
+    assert rc == 2 and "did you mean 'run'?" in err
 
 
 def test_configs_are_inside_the_package():

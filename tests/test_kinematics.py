@@ -157,3 +157,56 @@ def test_polynomial_sincos_matches_numpy():
     s, c = jax.jit(sincos)(jnp.asarray(x, jnp.float32))
     assert np.max(np.abs(np.asarray(s) - np.sin(x))) < 3e-6
     assert np.max(np.abs(np.asarray(c) - np.cos(x))) < 3e-6
+
+
+def _num_eqns(jaxpr) -> int:
+    """Equations of a jaxpr, sub-jaxprs (scan/cond bodies) included."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += 1
+        for v in eqn.params.values():
+            for sub in (v if isinstance(v, (list, tuple)) else [v]):
+                if hasattr(sub, "jaxpr") and hasattr(sub.jaxpr, "eqns"):
+                    n += _num_eqns(sub.jaxpr)
+                elif hasattr(sub, "eqns"):
+                    n += _num_eqns(sub)
+    return n
+
+
+def test_traced_program_does_not_grow_with_the_number_of_joints():
+    """The chain walk is a scan over joints: a 3-link and a 12-link arm trace to the same program size,
+    for FK + Jacobian and for the batched IK pass (the scalar-list form grew ~linearly with D)."""
+    from jaxhybrid import ik
+    from jaxhybrid.nullspace import ConstantVelocity
+
+    sizes = {}
+    for d in (3, 12):
+        kin = planar_arm(d).chain()
+        q = jnp.zeros((d, 8))
+        fk_size = _num_eqns(jax.make_jaxpr(lambda k, q: kin_fk(k, q))(kin, q).jaxpr)
+        path = jnp.zeros((20, 3))
+        ik_size = _num_eqns(jax.make_jaxpr(lambda k, th: ik.ik_pass_batch(
+            k, jnp.zeros(d), path, th, ConstantVelocity(d), jnp.ones(20), 0.01, ik.make_ik_params()))(
+                kin, jnp.zeros((8, d))).jaxpr)
+        sizes[d] = (fk_size, ik_size)
+    assert sizes[3] == sizes[12], sizes
+
+
+def kin_fk(kin, q):
+    from jaxhybrid.kinematics import fk_jacobian
+
+    return fk_jacobian(kin, q)
+
+
+def test_robots_of_one_joint_layout_share_one_compiled_program():
+    """The chain's constants are jit arguments: another robot with the same joint types (other link
+    lengths, other limits) runs the compiled program, with its own numbers."""
+    from jaxhybrid.robot import planar_xml
+
+    a, b = planar_arm(4).chain(), load_robot(planar_xml(4, link_length=0.5), ee="ee").chain()
+    f = jax.jit(lambda kin, q: kin.fk_and_jacobian(q))
+    q = jnp.asarray([0.3, -0.2, 0.5, 0.1])
+    pa, pb = f(a, q)[0], f(b, q)[0]
+    assert f._cache_size() == 1
+    assert not np.allclose(pa, pb)
+    np.testing.assert_allclose(pb, b.fk(q), atol=1e-6)

@@ -195,3 +195,24 @@ print("ok")
                          cwd=Path(__file__).resolve().parents[1], timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "ok" in out.stdout
+
+
+def test_numeric_settings_are_traced_not_compiled_in(planar):
+    """c and sigma_eps reach the compiled method as arguments: a multirun over c compiles once, and
+    each c still gives its own result (the search really sees it)."""
+    import dataclasses
+
+    _, demos, policy = planar
+    goal = demos.cartesian[0, -1] + np.array([0.01, 0.0, 0.0])
+    key = jax.random.key(0)
+    runs = [policy.adapt(goal, key, settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
+            for c, s in ((3.0, 1e-4), (30.0, 1e-2))]
+    assert len(policy._compiled) == 1
+    (jitted,) = policy._compiled.values()
+    assert jitted._cache_size() == 1
+    assert not np.allclose(runs[0].theta, runs[1].theta)
+    # the same run with the context closed over (constants compiled in) gives the same numbers
+    ctx = policy.context(dataclasses.replace(SETTINGS, c=30.0, sigma_eps=1e-2))
+    closed = jax.jit(lambda m, p, k: jh.methods.get_method("hybrid")(ctx, m, p, k))(policy.model, policy.problem(goal), key)
+    np.testing.assert_allclose(closed.theta, runs[1].theta, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(closed.q, runs[1].q, rtol=1e-5, atol=1e-6)

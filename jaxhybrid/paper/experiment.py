@@ -99,9 +99,10 @@ def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> C
     return search
 
 
-def _timed(fn, *args, label: str = "function"):
-    """(compile seconds, run seconds, result, compiled) of jit-compiled ``fn`` (both in a worker thread)."""
-    compiled, c = progress_.compile_call(fn, *args, label=label)
+def _timed(fn, *args, label: str = "function", compiled=None):
+    """(compile seconds, run seconds, result, compiled) of jit-compiled ``fn`` (both in a worker thread);
+    ``compiled``: an already compiled ``(program, seconds)`` (see :func:`jaxhybrid.progress.compile_many`)."""
+    compiled, c = compiled if compiled is not None else progress_.compile_call(fn, *args, label=label)
     t1 = time.perf_counter()
     out = progress_.call(compiled, *args)
     return c, time.perf_counter() - t1, out, compiled
@@ -318,8 +319,14 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
         checkpoint.save(st.checkpoint_path, st.cfg_hash, ck_arrays, ck_stages, config=cfg)
 
     fns = stage_functions(st)
+    # the independent programs compile concurrently (the search only if it still has chunks to run)
+    rec = ck_stages.get("search", {})
+    wanted = ["baseline", "evaluation"] + ([] if rec.get("done") else ["search"])
+    wanted += [n for n in ("gradient", "cmaes") if n in fns and not ck_stages.get(n, {}).get("done")]
+    precompiled = progress_.compile_many({n: fns[n] for n in wanted}, label="stages")
     # ---- baseline (theta = 0): deterministic and quick, recomputed on a resume
-    cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline")
+    cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline",
+                                   compiled=precompiled["baseline"])
     progress(f"[baseline] goal errors {np.round(np.asarray(base.goal_error) * 1e3, 3).tolist()} mm")
 
     # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
@@ -341,7 +348,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
         progress(f"[resume] search from update {start * sconfig.num_updates}/{num_updates} ({st.checkpoint_path})")
     c_search, w_search = float(rec.get("compile_s", 0.0)), float(rec.get("wall_s", 0.0))
     if start < num_chunks:
-        compiled, c_search = progress_.compile_call(search_chunk, consts, keys[0], theta0, problems, label="search")
+        compiled, c_search = precompiled["search"]
         progress(f"[search] compiled in {c_search:.1f} s: {num_goals} goals x {num_runs} runs x "
                  f"{sconfig.num_rollouts + 1} rollouts x {sconfig.num_updates} updates per call")
         t0 = time.perf_counter()
@@ -373,12 +380,14 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     grad_run = cma_run = None
     if "gradient" in fns:
         grad_run = _stage(ck_arrays, ck_stages, "gradient", GradientTrace, save_checkpoint, progress,
-                          lambda: _timed(fns["gradient"][0], *fns["gradient"][1], label="gradient"))
+                          lambda: _timed(fns["gradient"][0], *fns["gradient"][1], label="gradient",
+                                         compiled=precompiled.get("gradient")))
     if "cmaes" in fns:
         from jaxhybrid.cmaes import CMAESTrace
 
         cma_run = _stage(ck_arrays, ck_stages, "cmaes", CMAESTrace, save_checkpoint, progress,
-                         lambda: _timed(fns["cmaes"][0], *fns["cmaes"][1], label="CMA-ES"))
+                         lambda: _timed(fns["cmaes"][0], *fns["cmaes"][1], label="CMA-ES",
+                                        compiled=precompiled.get("cmaes")))
 
     # ---- every rollout that is scored or drawn, in one compiled call: per goal the R search runs,
     # theta = 0, the gradient's and CMA-ES's theta, and 6 thetas of run 0's history (Fig. 4)
@@ -391,7 +400,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
         extra.append(jnp.asarray(run[0])[:, None] if run is not None else zeros)
     batch = jnp.concatenate([theta, *extra, jnp.asarray(theta_hist[:, 0, pick])], axis=1)
     t0 = time.perf_counter()
-    compiled_eval, c_eval = progress_.compile_call(fns["evaluation"][0], consts, problems, batch, label="evaluation")
+    compiled_eval, c_eval = precompiled["evaluation"]
     allres = progress_.call(compiled_eval, consts, problems, batch)
     w_eval = time.perf_counter() - t0 - c_eval
     part = lambda lo, hi: jax.tree.map(lambda a: a[:, lo:hi], allres)  # noqa: E731

@@ -98,12 +98,12 @@ def run_batched(fn, ctx, model, problems, keys, goal_batch: int, label: str, pro
     b = num if goal_batch <= 0 else min(int(goal_batch), num)
     num_batches = -(-num // b)
     index = np.resize(np.arange(num), num_batches * b).reshape(num_batches, b)
-    batched = jax.vmap(lambda prob, key: fn(ctx, model, prob, key))
+    batched = jax.vmap(fn, in_axes=(None, None, 0, 0))  # ctx and model are traced arguments
     take = lambda i: (jax.tree.map(lambda a: a[index[i]], problems), keys[index[i]])  # noqa: E731
-    compiled, compile_s = progress_.compile_call(batched, *take(0), label=label)
+    compiled, compile_s = progress_.compile_call(batched, ctx, model, *take(0), label=label)
     outs, t0 = [], time.perf_counter()
     for i in range(num_batches):
-        res = jax.device_get(progress_.call(compiled, *take(i)))
+        res = jax.device_get(progress_.call(compiled, ctx, model, *take(i)))
         outs.append({**{k: np.asarray(getattr(res, k)) for k in _KEPT},
                      **{f"cost/{k}": np.asarray(getattr(res.cost, k)) for k in res.cost._fields}})
         progress(f"[random goals] {label}: goals {min((i + 1) * b, num)}/{num}  ({time.perf_counter() - t0:.1f} s)")
