@@ -254,7 +254,7 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
                 "goal_quat_wxyz": np.asarray(res.goal_quat).tolist()})
             angle = f", {np.round(np.degrees(res.goal_angle_error), 3).tolist()} deg"
         progress(f"[{name}] goal error {np.round(res.goal_error * 1e3, 3).tolist()} mm{angle}  ({wall:.1f} s)")
-    policy.save(out / "policy.npz")
+    policy.save(out / "policy.npz", overwrite=True)  # the run folder is claimed by this run
     import json
 
     _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float))

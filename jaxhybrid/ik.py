@@ -122,9 +122,14 @@ def _sym3_min_eig(a00, a01, a02, a11, a12, a22):
     q = (a00 + a11 + a22) / 3.0
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
     p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)
-    p = jnp.sqrt(jnp.maximum(p2 / 6.0, _TINY))
+    p = jnp.sqrt(jnp.maximum(p2 / 6.0, 0.0))
+    # (near-)repeated eigenvalues, e.g. a stretched planar arm whose left-out rows were filled with
+    # its one remaining eigenvalue: p^3 underflows (float32) and det_b / p^3 would be 0/0. All three
+    # eigenvalues are then q to within 1e-6 q, and r = 0 keeps the formula finite.
+    degenerate = p <= 1e-6 * jnp.maximum(jnp.abs(q), _TINY)
+    p_safe = jnp.where(degenerate, 1.0, p)
     det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = jnp.clip(det_b / (2.0 * p * p * p), -1.0, 1.0)
+    r = jnp.where(degenerate, 0.0, jnp.clip(det_b / (2.0 * p_safe * p_safe * p_safe), -1.0, 1.0))
     # arccos(r) as atan2: exact at r = +-1 (repeated eigenvalues) and with finite gradients there
     phi = jnp.arctan2(jnp.sqrt(jnp.maximum(1.0 - r * r, _TINY)), r) / 3.0
     return q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)

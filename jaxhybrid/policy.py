@@ -395,11 +395,24 @@ class HybridPolicy:
 
     # ------------------------------------------------------------------ save / load
 
-    def save(self, path) -> Path:
-        """Write the policy to ``path`` (``.npz`` arrays + a JSON header inside it), atomically."""
+    def save(self, path, *, overwrite: bool = False) -> Path:
+        """Write the policy to ``path`` (``.npz`` arrays + a JSON header inside it), atomically.
+
+        The name is kept as given, with ``.npz`` appended when it does not end in it
+        (``"pour_v1.5"`` -> ``pour_v1.5.npz``; no suffix is replaced). An existing file is never
+        replaced unless ``overwrite=True``.
+
+        Returns:
+            The path written.
+
+        Raises:
+            InvalidInputError: ``path`` exists (naming it) and ``overwrite`` is false.
+        """
         path = Path(path)
         if path.suffix != ".npz":
-            path = path.with_suffix(".npz")
+            path = path.with_name(path.name + ".npz")
+        if path.exists() and not overwrite:
+            raise InvalidInputError("path", f"{path} exists; pass overwrite=True to replace it")
         arrays = {}
         chain = self.kin.chain if self.orientation else self.kin
         for prefix, tree in (("model", self.model), ("params", self.params), ("kin", chain)):

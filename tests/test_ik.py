@@ -202,3 +202,50 @@ def test_checked_wrappers_reject_bad_input(robot):
         ik.make_ik_params(damping=-1.0)
     with pytest.raises(InvalidInputError, match="jac"):
         ik.damped_pinv(jnp.zeros((2, 4)), 0.05, 0.04)
+
+
+SIX_DOF_XML = """
+<mujoco model="six"><compiler angle="radian"/><worldbody>
+  <body name="base"><joint name="j0" axis="0 0 1" range="-3 3"/><geom size="0.05"/>
+    <body name="upper" pos="0 0 0.3"><joint name="j1" axis="0 1 0" range="-2 2"/><geom size="0.05"/>
+      <body name="fore" pos="0 0 0.4"><joint name="j2" axis="0 1 0" range="-2.5 2.5"/><geom size="0.05"/>
+        <body name="w1" pos="0 0 0.35"><joint name="j3" axis="0 0 1" range="-3 3"/><geom size="0.03"/>
+          <body name="w2"><joint name="j4" axis="0 1 0" range="-2 2"/><geom size="0.03"/>
+            <body name="w3"><joint name="j5" axis="0 0 1" range="-3 3"/><geom size="0.03"/>
+              <site name="tool" pos="0 0 0.1"/></body></body></body></body></body></body>
+</worldbody></mujoco>
+"""
+
+
+@pytest.mark.parametrize("which", ["planar", "six_dof"])
+def test_singular_postures_give_finite_steps_equal_to_lstsq_where_undamped(which):
+    """Stretched, folded and at-the-limit postures (exactly singular ones included): every step is
+    finite, and where no damping acts it is NumPy's minimum-norm least-squares step."""
+    from jaxhybrid.robot import load_robot
+
+    if which == "planar":
+        robot = planar_arm(3)
+        postures = [[0.0, 0.0, 0.0], [0.0, np.pi, 0.0], [0.3, -2.6, 2.6], [2.6, 2.6, 2.6]]
+    else:  # a spherical wrist (j3-j5 axes meet): stretched upright, elbow folded, wrist locked, limits
+        robot = load_robot(SIX_DOF_XML, ee="tool")
+        postures = [[0.0] * 6, [0.0, 0.0, 2.5, 0.0, 0.0, 0.0], [0.2, 0.5, -1.0, 0.3, 0.0, 0.1],
+                    [3.0, 2.0, -2.5, 3.0, 2.0, -3.0]]
+    kin = robot.chain()
+    params = ik.make_ik_params()
+    rng = np.random.default_rng(0)
+    for q in postures:
+        q = jnp.asarray(q, jnp.float32)
+        jac = np.asarray(kin.jacobian(q), float)
+        for dxi in [np.array([0.01, 0.0, 0.0]), np.array([0.0, 0.01, 0.0]), np.array([0.0, 0.0, 0.01]),
+                    rng.normal(size=3) * 0.01]:
+            dq, sigma = ik.ik_increment(kin, q, jnp.asarray(dxi, jnp.float32), jnp.zeros(kin.num_dofs), 0.01, params)
+            assert np.all(np.isfinite(np.asarray(dq))) and np.isfinite(float(sigma)), (q, dxi)
+            if float(sigma) >= float(params.singular_threshold):
+                ref = np.linalg.lstsq(jac, dxi, rcond=1e-5)[0]
+                np.testing.assert_allclose(np.asarray(dq), ref, atol=2e-5)
+        # the checked pass from the exact singular posture stays finite too
+        p0 = np.asarray(kin.fk(q))
+        path = ik.straight_path(p0, p0 + np.array([-0.03, 0.02, 0.01 if which != "planar" else 0.0]), 15)
+        res = ik.ik_pass_checked(kin, np.asarray(q), path, np.zeros(kin.num_dofs), ConstantVelocity(kin.num_dofs),
+                                 np.ones(15), 0.01)
+        assert np.all(np.isfinite(np.asarray(res.q))) and np.isfinite(float(res.max_damping))

@@ -216,3 +216,14 @@ def test_numeric_settings_are_traced_not_compiled_in(planar):
     closed = jax.jit(lambda m, p, k: jh.methods.get_method("hybrid")(ctx, m, p, k))(policy.model, policy.problem(goal), key)
     np.testing.assert_allclose(closed.theta, runs[1].theta, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(closed.q, runs[1].q, rtol=1e-5, atol=1e-6)
+
+
+def test_save_keeps_the_name_and_never_overwrites_silently(planar, tmp_path):
+    _, _, policy = planar
+    first = policy.save(tmp_path / "pour_v1.5")
+    assert first.name == "pour_v1.5.npz"
+    second = policy.save(tmp_path / "pour_v1.6")
+    assert second.name == "pour_v1.6.npz" and first.exists()
+    with pytest.raises(InvalidInputError, match="pour_v1.5.npz exists"):
+        policy.save(tmp_path / "pour_v1.5")
+    assert policy.save(tmp_path / "pour_v1.5.npz", overwrite=True) == first
