@@ -205,10 +205,16 @@ def _min_eig_estimate(gram, u, num_iter: int, shift):
     """
     n = len(u)
     low = _cholesky([[gram[i][j] + shift if i == j else gram[i][j] for j in range(n)] for i in range(n)])
-    for _ in range(num_iter):
+
+    def iterate(u):
         z = _cho_solve(low, u)
         inv_norm = jax.lax.rsqrt(jnp.maximum(_lsum([x * x for x in z]), _TINY))
-        u = [x * inv_norm for x in z]
+        return [x * inv_norm for x in z]
+
+    if num_iter == 1:
+        u = iterate(u)
+    else:  # a loop, not an unrolled chain: the program does not grow with the iteration count
+        u = jax.lax.fori_loop(0, num_iter, lambda _, u: iterate(u), list(u))
     au = [_lsum([gram[i][j] * u[j] for j in range(n)]) for i in range(n)]
     return jnp.maximum(_lsum([a * b for a, b in zip(au, u)]), 0.0), u
 

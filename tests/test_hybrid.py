@@ -169,5 +169,7 @@ def test_bad_input_names_the_field(setup):
 def test_step_precisions_are_the_documented_regularisation(setup):
     _, _, _, _, params, model, _, _ = setup
     pd = model.joint
-    want = costs.step_precisions(pd.forcing_cov, pd.phase, pd.params.tau, pd.params.dt, params.d_floor)
-    np.testing.assert_allclose(model.precisions, want, rtol=1e-5)
+    want = np.asarray(costs.step_precisions(pd.forcing_cov, pd.phase, pd.params.tau, pd.params.dt, params.d_floor))
+    # the model computes them inside one jitted program (fused float32 inverses of ill-conditioned
+    # covariances): equal to 1e-5 relative, entries far below the matrix scale to 1e-7 of it
+    np.testing.assert_allclose(model.precisions, want, rtol=1e-5, atol=1e-7 * np.abs(want).max())

@@ -30,7 +30,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
-TARGETS = {"cold_total_compile_s": 30.0, "warm_total_compile_s": 10.0}
+TARGETS = {"cold_total_compile_s": 30.0, "warm_total_compile_s": 5.0}
 
 
 def child(cache: str) -> dict:
@@ -67,8 +67,12 @@ def child(cache: str) -> dict:
     tmp = tempfile.mkdtemp(prefix="bench_compile_")
     st = measure("prepare (EM fits, teacher, problems)", lambda: experiment.prepare(cfg, tmp, progress=lambda s: None,
                                                                                    resume=False))
+    from jaxhybrid.export_cache import compile_exported
+
+    # as the command does: through the traced programs kept beside the cache (jax.export)
     for name, (fn, args) in experiment.stage_functions(st).items():
-        measure(name, lambda: jax.jit(fn).lower(*args).compile())
+        measure(name, lambda: compile_exported(fn, args, name=name, key=st.cfg_hash,
+                                               folder=experiment.export_folder())[0])
     total = {k: sum(s.get(k, 0.0) for s in stages.values()) for k in
              ("wall_s", "cpu_s", "backend_compile_duration", "jaxpr_trace_duration", "jaxpr_to_mlir_module_duration",
               "cache_hits", "cache_misses")}

@@ -296,6 +296,13 @@ def search_chunk_size(num_updates: int, chunk: int) -> int:
     return chunk
 
 
+def export_folder() -> Path | None:
+    """Where the traced stage programs are kept: ``exported/`` inside JAX's compilation cache folder
+    (None when the cache is off: then nothing is written)."""
+    folder = jax.config.jax_compilation_cache_dir
+    return Path(folder) / "exported" if folder else None
+
+
 def method_enabled(cfg: dict, name: str) -> bool:
     """Whether the paper experiment runs the ``gradient`` / ``cmaes`` variant: opt-in, by naming it in
     ``methods`` (``methods=[hybrid,theta0,joint_prior,gradient]``) or by ``<name>.enabled=true``."""
@@ -323,7 +330,8 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     rec = ck_stages.get("search", {})
     wanted = ["baseline", "evaluation"] + ([] if rec.get("done") else ["search"])
     wanted += [n for n in ("gradient", "cmaes") if n in fns and not ck_stages.get(n, {}).get("done")]
-    precompiled = progress_.compile_many({n: fns[n] for n in wanted}, label="stages")
+    precompiled = progress_.compile_many({n: fns[n] for n in wanted}, label="stages",
+                                         export_folder=export_folder(), export_key=st.cfg_hash)
     # ---- baseline (theta = 0): deterministic and quick, recomputed on a resume
     cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline",
                                    compiled=precompiled["baseline"])
