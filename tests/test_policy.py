@@ -207,9 +207,10 @@ def test_numeric_settings_are_traced_not_compiled_in(planar):
     key = jax.random.key(0)
     runs = [policy.adapt(goal, key, settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
             for c, s in ((3.0, 1e-4), (30.0, 1e-2))]
-    assert len(policy._compiled) == 1
-    (jitted,) = policy._compiled.values()
-    assert jitted._cache_size() == 1
+    key_settings = jh.methods.program_settings(SETTINGS)
+    hybrid_programs = [fn for (method, settings, batched), fn in policy._compiled.items()
+                       if method == "hybrid" and settings == key_settings and not batched]
+    assert len(hybrid_programs) == 1 and hybrid_programs[0]._cache_size() == 1
     assert not np.allclose(runs[0].theta, runs[1].theta)
     # the same run with the context closed over (constants compiled in) gives the same numbers
     ctx = policy.context(dataclasses.replace(SETTINGS, c=30.0, sigma_eps=1e-2))

@@ -104,7 +104,8 @@ def uninterrupted(sweep):
     folder, _, _ = sweep
     (job,) = [p for p in folder.iterdir() if (p / "metrics.json").is_file() and _seed(p) == 0]
     log = (job / "run.log").read_text()  # quiet=true: nothing on the console, everything in the log
-    assert "[search] update 75/75" in log and "compiling search ..." in log and "settings:" in log
+    assert "[search] update 75/75" in log and "settings:" in log
+    assert "compiling stages (baseline, evaluation, search) ..." in log  # one line, compiled concurrently
     return job
 
 
