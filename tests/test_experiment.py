@@ -247,3 +247,19 @@ def test_random_goals_summary_picks_the_best_baseline_and_counts_wins():
     assert s["median_gain_vs_best_baseline_deg"]["hybrid_residual"] == pytest.approx(np.median(eq["joint_prior"] - v))
     assert 0 < s["wilcoxon_p_vs_best_baseline"]["hybrid_residual"] < 0.05
     assert s["stats"]["theta0"]["E_q_deg"]["p75"] == pytest.approx(np.percentile(eq["theta0"], 75))
+
+
+def test_program_key_ignores_the_traced_settings_only():
+    """A multirun over c, gamma, d_floor, seed or goals reuses the exported stage programs (those reach
+    the programs as arguments); a structural setting (rollouts, steps, null space) is another program."""
+    from jaxhybrid.paper.experiment import DEFAULTS, config_hash, merge, program_key
+
+    base = merge(DEFAULTS, TINY)
+    key = program_key(base)
+    for override in ({"optimizer": {"c": 10.0}}, {"cost": {"gamma": [0.1, 0.1, 1.0], "d_floor": 0.05}},
+                     {"seed": 3}, {"task": {"goals": [[0.3, -0.2, 0.2], [0.1, -0.1, 0.1]]}}):
+        other = merge(base, override)
+        assert program_key(other) == key and config_hash(other) != config_hash(base), override
+    for override in ({"optimizer": {"num_rollouts": 8}}, {"task": {"num_steps": 100}}, {"nullspace": {"kind": "rbf"}},
+                     {"optimizer": {"sigma_eps": [1e-4] * 10}}):
+        assert program_key(merge(base, override)) != key, override

@@ -71,7 +71,7 @@ def child(cache: str) -> dict:
 
     # as the command does: through the traced programs kept beside the cache (jax.export)
     for name, (fn, args) in experiment.stage_functions(st).items():
-        measure(name, lambda: compile_exported(fn, args, name=name, key=st.cfg_hash,
+        measure(name, lambda: compile_exported(fn, args, name=name, key=experiment.program_key(st.cfg),
                                                folder=experiment.export_folder())[0])
     total = {k: sum(s.get(k, 0.0) for s in stages.values()) for k in
              ("wall_s", "cpu_s", "backend_compile_duration", "jaxpr_trace_duration", "jaxpr_to_mlir_module_duration",

@@ -208,6 +208,29 @@ def config_hash(cfg: dict | None) -> str:
     return checkpoint.config_hash({k: full[k] for k in PAPER_KEYS if k not in OUTPUT_ONLY_KEYS})
 
 
+#: Settings that reach the stage programs only as traced numbers (arrays of fixed shapes): they are
+#: left out of the key of the exported programs, so a multirun over them reuses one traced program.
+TRACED_KEYS = {"optimizer": ("c",), "cost": ("gamma", "d_floor"), "task": ("goals", "demo_goal", "spread", "demo_seed"),
+               "seed": None}
+
+
+def program_key(cfg: dict | None) -> str:
+    """The key of the exported stage programs: :func:`config_hash` without :data:`TRACED_KEYS` (the
+    arguments' shapes, which the key of :func:`jaxhybrid.export_cache.compile_exported` holds too,
+    cover the number of goals and the size of Sigma_eps)."""
+    full = merge(DEFAULTS, cfg)
+    kept = {k: (dict(full[k]) if isinstance(full[k], dict) else full[k]) for k in PAPER_KEYS if k not in OUTPUT_ONLY_KEYS}
+    for group, names in TRACED_KEYS.items():
+        if names is None:
+            kept.pop(group, None)
+        else:
+            for n in names:
+                kept[group].pop(n, None)
+    kept["optimizer"]["sigma_eps_is_scalar"] = np.ndim(full["optimizer"]["sigma_eps"]) == 0
+    kept["optimizer"].pop("sigma_eps", None)
+    return checkpoint.config_hash(kept)
+
+
 def traced_constants(st: Stage) -> tuple:
     """``(kin, model, params, sparams)``: the arrays every stage function takes as a jit *argument*.
 
@@ -331,7 +354,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     wanted = ["baseline", "evaluation"] + ([] if rec.get("done") else ["search"])
     wanted += [n for n in ("gradient", "cmaes") if n in fns and not ck_stages.get(n, {}).get("done")]
     precompiled = progress_.compile_many({n: fns[n] for n in wanted}, label="stages",
-                                         export_folder=export_folder(), export_key=st.cfg_hash)
+                                         export_folder=export_folder(), export_key=program_key(st.cfg))
     # ---- baseline (theta = 0): deterministic and quick, recomputed on a resume
     cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline",
                                    compiled=precompiled["baseline"])
