@@ -378,6 +378,24 @@ def _interrupted(out_dir: str, t_start: float) -> None:
     os._exit(130)
 
 
+class FailedJobs:
+    """Hydra callback: after a multirun, collect the job folders that hold ``error.txt`` or
+    ``traceback.txt`` (written by a failed job, in this process or in a launcher's worker), so that
+    :func:`main` exits non-zero and names them."""
+
+    failed: list = []
+
+    def on_multirun_end(self, config, **kwargs) -> None:
+        root = Path(str(config.hydra.sweep.dir))
+        found = sorted({p.parent for name in ("error.txt", "traceback.txt") for p in root.glob(f"**/{name}")})
+        FailedJobs.failed.extend(str(p) for p in found)
+
+    def __getattr__(self, name):  # the other callback hooks: nothing to do
+        if name.startswith("on_"):
+            return lambda *args, **kwargs: None
+        raise AttributeError(name)
+
+
 def _app(config_name: str, body):
     import hydra
     from hydra.core.hydra_config import HydraConfig
@@ -568,7 +586,17 @@ def main(argv=None) -> None:
             print(f"error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
     sys.argv = [f"jaxhybrid {command}"] + rest
+    import jaxhybrid.cli as this  # the module hydra's callback target names (not __main__ under python -m)
+
+    failed = this.FailedJobs.failed
+    failed.clear()
     _app(config_name, body)()
+    if failed:
+        print(f"error: {len(failed)} job(s) of the multirun failed (error.txt / traceback.txt inside):",
+              file=sys.stderr)
+        for folder in failed:
+            print(f"  {folder}", file=sys.stderr)
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":

@@ -194,3 +194,14 @@ def test_compile_cache_setting(tmp_path, monkeypatch):
     finally:
         for n, v in saved.items():
             jax.config.update(n, v)
+
+
+def test_multirun_with_failed_jobs_exits_non_zero_and_names_them(tmp_path):
+    """The basic launcher: every job runs, and the process's exit status says some failed."""
+    res = _jaxhybrid(["run", "-m", "optimizer.c=-1,-2", f"hydra.sweep.dir={tmp_path / 'sweep'}", "figures=false",
+                      "media=false"], cwd=tmp_path)
+    assert res.returncode == 1, res.stderr[-3000:]
+    failed = sorted(p.parent for p in (tmp_path / "sweep").glob("*/error.txt"))
+    assert len(failed) == 2 and "2 job(s) of the multirun failed" in res.stderr
+    for folder in failed:
+        assert str(folder) in res.stderr

@@ -51,7 +51,9 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     # two tiny jobs, one of them with a bad setting: the other must finish all the same
     res = _jaxhybrid(["run", "-m", "hydra/launcher=submitit_local", *tiny, "optimizer.c=3,-1",
                       f"hydra.sweep.dir={sweep_dir}"], cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-3000:]
+    # the sweep ran to its end, and its exit status says a job failed, naming that job's folder
+    assert res.returncode == 1, res.stderr[-3000:]
+    assert "1 job(s) of the multirun failed" in res.stderr
     assert "Submitit 'local' sweep" in res.stdout + res.stderr
     jobs = _job_by_c(sweep_dir)
     assert set(jobs) == {"3", "-1"}
@@ -63,6 +65,7 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     assert "[hybrid]" in (good / "run.log").read_text()
     assert not (good / "error.txt").exists() and not (bad / "metrics.json").exists()
     assert "method.c" in (bad / "error.txt").read_text() and "method.c" in (bad / "run.log").read_text()
+    assert str(bad) in res.stderr and str(good) not in res.stderr
     assert list((sweep_dir / ".submitit").glob("*/*_log.out"))  # submitit's own per-job logs
 
     # the same job through the default launcher gives the same result (CPU: bitwise)

@@ -14,6 +14,9 @@ defaults:
 figures: true
 
 hydra:
+  callbacks:
+    failed_jobs:   # a multirun with a failed job exits non-zero and lists the failed folders
+      _target_: jaxhybrid.cli.FailedJobs
   run:
     dir: outputs/evaluate/${demos.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
   sweep:

@@ -6,6 +6,9 @@ num_goals: 100
 goal_seed: 0
 figures: false
 hydra:
+  callbacks:
+    failed_jobs:   # a multirun with a failed job exits non-zero and lists the failed folders
+      _target_: jaxhybrid.cli.FailedJobs
   job:
     name: random_goals
   run:

@@ -13,6 +13,9 @@ defaults:
   - _self_
 
 hydra:
+  callbacks:
+    failed_jobs:   # a multirun with a failed job exits non-zero and lists the failed folders
+      _target_: jaxhybrid.cli.FailedJobs
   run:
     dir: outputs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
   sweep:
