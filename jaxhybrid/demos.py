@@ -74,6 +74,7 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import warnings
 from collections.abc import Mapping
 from contextlib import ExitStack
@@ -87,6 +88,8 @@ from jaxhybrid._validate import as_finite_array, in_range, scalar
 from jaxhybrid.demo_files import atomic_write, natural_key, resolve_path, save_hdf5
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.quaternion import check_order, check_quaternion
+
+_log = logging.getLogger("jaxhybrid.demos")
 
 __all__ = [
     "Demonstrations",
@@ -1023,7 +1026,19 @@ def load_demos(source, robot=None, *, min_demos: int | None = None) -> Demonstra
     need = int(min_demos if min_demos is not None else src.min_demos)
     if src.cartesian == "fk" and robot is None:
         raise InvalidInputError("cartesian", f"{src.path}: cartesian='fk' needs the robot (load_demos(source, robot))")
-    raws = _read_raw(src)
+    try:
+        raws = _read_raw(src)
+    except InvalidInputError as exc:
+        # a joint-space-only file: the Cartesian path is the robot's FK of the joints (said in the log)
+        if src.cartesian != "file" or exc.field != "keys.cartesian" or "no array" not in str(exc):
+            raise
+        if robot is None:
+            raise InvalidInputError("keys.cartesian", f"{exc.args[0].split(': ', 1)[-1]}; for joint-only demos set "
+                                    "cartesian='fk' (command line: demos.cartesian=fk) and pass the robot") from None
+        _log.warning("%s has no Cartesian data (%s): using cartesian=fk, the robot's forward kinematics of the joints",
+                     src.path, exc.args[0].split(": ", 1)[-1].split(";")[0])
+        src = dataclasses.replace(src, cartesian="fk")
+        raws = _read_raw(src)
     raws.sort(key=lambda r: natural_key(r.name))
     available = [r.name for r in raws]
     if len(set(available)) != len(available):

@@ -233,3 +233,24 @@ def test_load_demos_uses_dt_without_time_key(tmp_path):
     with pytest.raises(InvalidInputError) as exc:
         load_demos(DemoSource(path=str(path), keys={"time": ""}))
     assert exc.value.field == "keys.time" and str(path) in str(exc.value)
+
+
+def test_joint_only_file_defaults_to_fk_and_says_so(tmp_path, caplog):
+    """A file with joints and time only: with the robot, the Cartesian path is its FK (logged);
+    without it, the error names the fix."""
+    import logging
+
+    import jaxhybrid as jh
+    from jaxhybrid.demos import DemoSource, load_demos
+
+    robot = jh.planar_arm(3)
+    t = np.linspace(0.0, 1.0, 30)
+    q = np.stack([robot.q_start + np.outer(np.sin(t), [0.2, -0.1, 0.1 * k]) for k in range(3)])
+    np.savez(tmp_path / "joints.npz", joints=q, time=np.broadcast_to(t, (3, 30)))
+    with caplog.at_level(logging.WARNING, logger="jaxhybrid.demos"):
+        demos = load_demos(DemoSource(path=str(tmp_path / "joints.npz"), num_steps=30), robot)
+    assert "using cartesian=fk" in caplog.text
+    want = np.stack([[robot.reference_fk_and_jacobian(qi)[0] for qi in demo] for demo in demos.joints])
+    np.testing.assert_allclose(demos.cartesian, want, atol=1e-9)
+    with pytest.raises(InvalidInputError, match="demos.cartesian=fk"):
+        load_demos(DemoSource(path=str(tmp_path / "joints.npz"), num_steps=30))
