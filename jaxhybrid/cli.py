@@ -252,8 +252,8 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
                 "goal_angle_error_deg": np.degrees(res.goal_angle_error).tolist(),
                 "path_angle_rms_deg": np.degrees(res.path_angle_rms).tolist(),
                 "goal_quat_wxyz": np.asarray(res.goal_quat).tolist()})
-            angle = f", {np.round(np.degrees(res.goal_angle_error), 3).tolist()} deg"
-        progress(f"[{name}] goal error {np.round(res.goal_error * 1e3, 3).tolist()} mm{angle}  ({wall:.1f} s)")
+            angle = f", {np.round(np.asarray(np.degrees(res.goal_angle_error), dtype=float), 3).tolist()} deg"
+        progress(f"[{name}] goal error {np.round(np.asarray(res.goal_error * 1e3, dtype=float), 3).tolist()} mm{angle}  ({wall:.1f} s)")
     policy.save(out / "policy.npz", overwrite=True)  # the run folder is claimed by this run
     import json
 

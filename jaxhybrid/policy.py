@@ -388,7 +388,7 @@ class HybridPolicy:
                       if float(viol[i]) > 0 else "")
             angle = ("" if angles is None else f" and {float(angles[i]):.3f} degrees from its orientation "
                                                f"(goal_angle_tolerance_deg {self.config.goal_angle_tolerance_deg:g})")
-            warnings.warn(f"goal {int(i)} {np.round(goal, 4).tolist()} not reached by method {method!r}: the hand ends "
+            warnings.warn(f"goal {int(i)} {np.round(np.asarray(goal, dtype=float), 4).tolist()} not reached by method {method!r}: the hand ends "
                           f"{float(errors[i]) * 1e3:.3f} mm from it (goal_tolerance {tol * 1e3:g} mm){angle}{limits}; "
                           "result.reached is False", GoalNotReachedWarning, stacklevel=3)
         return res

@@ -358,7 +358,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     # ---- baseline (theta = 0): deterministic and quick, recomputed on a resume
     cbase, tbase, base, _ = _timed(fns["baseline"][0], *fns["baseline"][1], label="baseline",
                                    compiled=precompiled["baseline"])
-    progress(f"[baseline] goal errors {np.round(np.asarray(base.goal_error) * 1e3, 3).tolist()} mm")
+    progress(f"[baseline] goal errors {np.round(np.asarray(np.asarray(base.goal_error) * 1e3, dtype=float), 3).tolist()} mm")
 
     # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
     theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
@@ -397,7 +397,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
                                        "compile_s": c_search, "wall_s": w_search + time.perf_counter() - t0}
                 save_checkpoint()
                 bar.update(sconfig.num_updates)
-                costs = np.round(np.asarray(tr.cost[..., -1]).mean(-1), 2).tolist()
+                costs = np.round(np.asarray(np.asarray(tr.cost[..., -1]).mean(-1), dtype=float), 2).tolist()
                 bar.set_postfix_str(f"cost {costs}")
                 progress(f"[search] update {(i + 1) * sconfig.num_updates}/{num_updates}: mean cost per goal "
                          f"{costs}  ({time.perf_counter() - t0:.1f} s)")
@@ -442,11 +442,11 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     if grad_run is not None:
         grad_final = jax.tree.map(lambda a: a[:, num_runs + 1], allres)
         grad_res = (grad_run[2], grad_run[3], grad_run[1], grad_final)
-        progress(f"[gradient] final cost {np.round(np.asarray(grad_final.cost.total), 2).tolist()}  ({grad_run[3]:.1f} s)")
+        progress(f"[gradient] final cost {np.round(np.asarray(np.asarray(grad_final.cost.total), dtype=float), 2).tolist()}  ({grad_run[3]:.1f} s)")
     if cma_run is not None:
         cma_final = jax.tree.map(lambda a: a[:, num_runs + 2], allres)
         cma_res = (cma_run[2], cma_run[3], cma_run[1], cma_final)
-        progress(f"[cma-es] final cost {np.round(np.asarray(cma_final.cost.total), 2).tolist()}  ({cma_run[3]:.1f} s)")
+        progress(f"[cma-es] final cost {np.round(np.asarray(np.asarray(cma_final.cost.total), dtype=float), 2).tolist()}  ({cma_run[3]:.1f} s)")
     return Stage(**{**vars(st), **{k: v for k, v in locals().items() if k in _OPTIMISED}})
 
 

@@ -177,7 +177,7 @@ class Teacher:
         """(N, D) joint trajectory towards ``goal`` (the end posture reaches it exactly)."""
         q_goal, err = self.final_posture(goal)
         if err > 1e-3:
-            raise InvalidInputError("goal", f"{np.round(goal, 4).tolist()} is out of the teacher's reach ({err * 1e3:.1f} mm)")
+            raise InvalidInputError("goal", f"{np.round(np.asarray(goal, dtype=float), 4).tolist()} is out of the teacher's reach ({err * 1e3:.1f} mm)")
         u = np.linspace(0.0, 1.0, self.num_steps)[:, None]
         dq = q_goal - self.q_start
         names = self.joint_names
