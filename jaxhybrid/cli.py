@@ -235,10 +235,15 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
              f"tau {policy.info['tau']:.2f} s, start from {policy.info['q_start_source']}")
     gqs = goal_quats(cfg, len(goals))
     metrics = {"settings": cfg, "versions": versions(), "policy": policy.info, "goals": goals.tolist(), "methods": {}}
+    num_steps = int(policy.model.joint.phase.shape[0])
+    trajectories = {"goals": goals, "time_s": np.arange(num_steps) * float(policy.model.joint.params.dt),
+                    "joint_names": np.asarray(robot.joint_names)}
     for name in cfg["methods"]:
         t0 = time.perf_counter()
         res = policy.adapt(goals, jax.random.key(int(cfg["seed"])), method=name, goal_quat=gqs)
         wall = time.perf_counter() - t0
+        trajectories[f"{name}/q"] = np.asarray(res.q, dtype=float)  # (G, N, D) executed joint trajectory
+        trajectories[f"{name}/ee"] = np.asarray(res.ee, dtype=float)  # (G, N, 3) its hand path
         metrics["methods"][name] = {
             "goal_error_mm": (res.goal_error * 1e3).tolist(), "path_rms_mm": (res.path_rms * 1e3).tolist(),
             "samples_beyond_limits": res.num_beyond_limits.tolist(), "limit_violation_rad": res.limit_violation.tolist(),
@@ -257,9 +262,41 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     policy.save(out / "policy.npz", overwrite=True)  # the run folder is claimed by this run
     import json
 
+    write_trajectories(out, trajectories, cfg["methods"])
     _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float))
-    progress(f"[metrics] written {out / 'metrics.json'}")
+    progress(f"[metrics] written {out / 'metrics.json'}; trajectories in {out / 'trajectories.npz'} (+ CSV)")
+    progress(results_table(metrics))
     return metrics
+
+
+def write_trajectories(out: Path, arrays: dict, methods) -> None:
+    """``trajectories.npz`` (every method's executed joints and hand path per goal) and one CSV per
+    method and goal (``trajectories/<method>_goal<g>.csv``: time, joints, hand x y z), atomically."""
+    from jaxhybrid.demo_files import atomic_write
+
+    with atomic_write(out / "trajectories.npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    folder = out / "trajectories"
+    folder.mkdir(exist_ok=True)
+    names = [str(n) for n in arrays["joint_names"]]
+    header = ",".join(["time_s", *names, "ee_x", "ee_y", "ee_z"])
+    for m in methods:
+        for g in range(arrays[f"{m}/q"].shape[0]):
+            table = np.column_stack([arrays["time_s"], arrays[f"{m}/q"][g], arrays[f"{m}/ee"][g]])
+            with atomic_write(folder / f"{m}_goal{g}.csv") as tmp:
+                np.savetxt(tmp, table, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+def results_table(metrics: dict) -> str:
+    """The run's results as a markdown table (medians over goals), printed at the end of ``jaxhybrid run``."""
+    rows = ["| method | goal error [mm] | path RMS [mm] | samples beyond limits | joint RMS to the demos' mean [deg] |",
+            "|---|---|---|---|---|"]
+    for name, m in metrics["methods"].items():
+        med = lambda k: float(np.median(np.asarray(m[k], dtype=float)))  # noqa: E731
+        rows.append(f"| {name} | {med('goal_error_mm'):.3f} | {med('path_rms_mm'):.2f} | "
+                    f"{int(np.sum(m['samples_beyond_limits']))} | {med('joint_rms_to_demo_mean_deg'):.2f} |")
+    return "results (median over goals):\n" + "\n".join(rows)
 
 
 def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:

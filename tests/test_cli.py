@@ -7,6 +7,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import jaxhybrid as jh
@@ -61,9 +62,17 @@ def test_run_on_a_users_robot_and_demos_from_another_folder(files):
         assert max(v["goal_error_mm"]) < 1.0, name
     assert m["policy"]["tau"] == pytest.approx(2.0)
     assert (out / "policy.npz").is_file() and (out / ".hydra" / "config.yaml").is_file()
-    assert "[hybrid]" in (out / "run.log").read_text()  # the run's story is in hydra's log
+    log = (out / "run.log").read_text()
+    assert "[hybrid]" in log  # the run's story is in hydra's log
+    assert "results (median over goals):" in log and "| joint_prior |" in log  # it ends with a table
     loaded = jh.HybridPolicy.load(out / "policy.npz")
     assert loaded.num_dofs == 3
+    traj = np.load(out / "trajectories.npz")
+    for name in ("hybrid", "theta0", "joint_prior"):  # every method's executed motion is kept
+        assert traj[f"{name}/q"].shape == (1, traj["time_s"].shape[0], 3)
+        csv = np.loadtxt(out / "trajectories" / f"{name}_goal0.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(csv[:, 1:4], traj[f"{name}/q"][0], rtol=1e-8, atol=1e-9)
+        np.testing.assert_allclose(csv[-1, 4:7], m["goals"][0], atol=1e-3)  # the hand ends at the goal
 
 
 def test_evaluate_leave_one_out_from_the_command_line(files):
