@@ -415,6 +415,14 @@ def _interrupted(out_dir: str, t_start: float) -> None:
     os._exit(130)
 
 
+def _log_file_only(msg: str, *args) -> None:
+    """An INFO record for the run's log file(s) only (e.g. the ~120-line settings dump), not the console."""
+    record = log.makeRecord(log.name, logging.INFO, __file__, 0, msg, args, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
 class FailedJobs:
     """Hydra callback: after a multirun, collect the job folders that hold ``error.txt`` or
     ``traceback.txt`` (written by a failed job, in this process or in a launcher's worker), so that
@@ -461,7 +469,7 @@ def _app(config_name: str, body):
                 return
             cache = enable_compile_cache(cfg.get("compile_cache"))
             log.info("jaxhybrid %s into %s; compile cache %s", config_name, out_dir, cache or "off")
-            log.info("settings:\n%s", OmegaConf.to_yaml(cfg, resolve=True))
+            _log_file_only("settings:\n%s", OmegaConf.to_yaml(cfg, resolve=True))  # the console stays short
             body(OmegaConf.to_container(cfg, resolve=True), out_dir, progress=log.info)
             log.info("done in %.1f s", time.perf_counter() - t_start)
         except KeyboardInterrupt:

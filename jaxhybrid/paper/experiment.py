@@ -175,7 +175,11 @@ def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = _log.in
     nspace = make_nullspace(cfg["nullspace"], robot)
     sparams = make_search_params(nspace.num_params, c=float(opt["c"]), sigma_eps=opt["sigma_eps"])
     hybrid.make_hybrid_params(gamma=cfg["cost"]["gamma"], d_floor=float(cfg["cost"]["d_floor"]))
-    progress(f"[setup] task={cfg['task']['name']}  goals={np.asarray(goals).tolist()}  device={jax.devices()[0]}")
+    tau = cfg["task"]["tau"]
+    if tau is None or not np.isfinite(float(tau)) or float(tau) <= 0:
+        raise InvalidInputError("task.tau", f"the paper's experiment needs a positive duration in seconds, got {tau!r}")
+    progress(f"[setup] task={cfg['task']['name']}  goals={np.round(np.asarray(goals, dtype=float), 4).tolist()}  "
+             f"device={jax.devices()[0]}")
     robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig = progress_.call(
         setup, cfg, robot, label="fitting the model (EM; compiles on a cold cache)")
     num_runs, num_goals = int(opt["num_runs"]), goals.shape[0]
