@@ -465,6 +465,7 @@ class HybridPolicy:
         header = json.loads(arrays.pop("__header__").tobytes().decode())
         if header.get("format") != FORMAT:
             raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (format {header.get('format')!r})")
+        _check_saved_arrays(path, arrays)
         if header.get("version") != FORMAT_VERSION:
             raise JaxHybridError(f"{path}: policy file version {header.get('version')} is not supported by this "
                                  f"jaxhybrid (reads version {FORMAT_VERSION}); refit and save again")
@@ -492,6 +493,7 @@ class HybridPolicy:
             if header["robot"] and list(robot.joint_names) != header["robot"]["joint_names"]:
                 raise InvalidInputError("robot", f"joints {list(robot.joint_names)} differ from the policy's "
                                                  f"{header['robot']['joint_names']}")
+            _check_same_kinematics(path, robot, arrays)
             kin = make_kinematics(robot, kinematics)
         elif kinematics == "chain":
             from jaxhybrid.kinematics import ChainKinematics
@@ -513,6 +515,39 @@ class HybridPolicy:
         return cls(model=model, kin=kin, robot=robot, nullspace=nspace, params=params, config=config,
                    settings=_methods.MethodSettings(**header["settings"]), kinematics=kinematics,
                    info=header["info"], nullspace_spec=ns, cone=cone)
+
+
+def _check_saved_arrays(path, arrays: dict) -> None:
+    """Every saved array finite (joint limits may be infinite), the step precisions positive definite."""
+    for name, arr in arrays.items():
+        if not np.issubdtype(arr.dtype, np.floating):
+            continue
+        if np.isnan(arr).any() or (np.isinf(arr).any() and not name.endswith(("lower", "upper"))):
+            raise InvalidInputError("path", f"{path}: array {name!r} holds NaN or inf values (the file is damaged); "
+                                            "refit the policy and save it again")
+    prec = arrays.get("model.precisions")
+    if prec is not None and prec.ndim == 3:
+        sym = 0.5 * (prec + np.swapaxes(prec, -1, -2))
+        if not np.allclose(prec, sym, rtol=1e-5, atol=1e-8 * max(1.0, float(np.abs(prec).max()))) or \
+                np.linalg.eigvalsh(sym.astype(float)).min() <= 0:
+            raise InvalidInputError("path", f"{path}: array 'model.precisions' is not symmetric positive definite "
+                                            "(the file is damaged); refit the policy and save it again")
+
+
+def _check_same_kinematics(path, robot, arrays: dict) -> None:
+    """A policy loaded against a robot whose kinematics changed since it was saved is refused, naming what changed."""
+    saved = {k[len("kin."):]: v for k, v in arrays.items() if k.startswith("kin.")}
+    if not saved:
+        return
+    now = robot.chain()
+    names = {"frame_rot": "link rotations", "frame_pos": "link offsets", "ee_local": "end-effector offset",
+             "lower": "lower joint limits", "upper": "upper joint limits"}
+    changed = [label for key, label in names.items() if key in saved and (
+        np.shape(saved[key]) != np.shape(getattr(now, key))
+        or not np.allclose(saved[key], getattr(now, key), rtol=1e-9, atol=1e-9, equal_nan=True))]
+    if changed:
+        raise InvalidInputError("robot", f"{path} was fitted for another kinematic chain than {robot.name!r} has now "
+                                         f"(changed: {', '.join(changed)}); refit the policy on this robot")
 
 
 def _pose_kinematics(robot, chain):

@@ -228,3 +228,27 @@ def test_save_keeps_the_name_and_never_overwrites_silently(planar, tmp_path):
     with pytest.raises(InvalidInputError, match="pour_v1.5.npz exists"):
         policy.save(tmp_path / "pour_v1.5")
     assert policy.save(tmp_path / "pour_v1.5.npz", overwrite=True) == first
+
+
+def test_load_refuses_damaged_arrays_and_a_changed_robot(planar, tmp_path):
+    robot, _, policy = planar
+    path = policy.save(tmp_path / "ok.npz")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    for name in ("model.precisions", "model.joint_affine.offset"):
+        key = next(k for k in arrays if k.startswith(name))
+        bad = dict(arrays)
+        bad[key] = arrays[key].copy()
+        bad[key].flat[0] = np.nan
+        np.savez(tmp_path / "bad.npz", **bad)
+        with pytest.raises(InvalidInputError, match=f"bad.npz: array '{key}' holds NaN"):
+            HybridPolicy.load(tmp_path / "bad.npz")
+    bad = dict(arrays)
+    bad["model.precisions"] = -arrays["model.precisions"]
+    np.savez(tmp_path / "neg.npz", **bad)
+    with pytest.raises(InvalidInputError, match="not symmetric positive definite"):
+        HybridPolicy.load(tmp_path / "neg.npz")
+    assert HybridPolicy.load(path, robot=robot).num_dofs == 3  # the same robot is fine
+    longer = jh.load_robot(jh.robot.planar_xml(3, link_length=0.5), ee="ee")
+    with pytest.raises(InvalidInputError, match="changed: link offsets"):
+        HybridPolicy.load(path, robot=longer)
