@@ -491,6 +491,36 @@ def _app(config_name: str, body):
     return main
 
 
+_RUN_DIR_LOCK: list = []  # the open lock file of this process's run folder (released when the process ends)
+
+
+def _claim_run_dir(overrides) -> None:
+    """``hydra.run.dir=X`` given: claim X with an exclusive lock (``X/.jaxhybrid.lock``, holding the pid)
+    before hydra writes anything there; a second process on the same folder is refused at once.
+
+    The lock is an ``flock``: the kernel drops it when its process ends, so a killed run leaves
+    no stale claim (its folder resumes as before).
+    """
+    import fcntl
+
+    for o in overrides:
+        if o.startswith("hydra.run.dir="):
+            folder = Path(o.split("=", 1)[1]).expanduser()
+            folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(folder / ".jaxhybrid.lock", os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                print(f"error: hydra.run.dir={folder} is in use by another jaxhybrid process (pid {holder}); "
+                      "choose another folder or wait for it to end", file=sys.stderr)
+                raise SystemExit(2) from None
+            os.ftruncate(fd, 0)
+            os.write(fd, str(os.getpid()).encode())
+            _RUN_DIR_LOCK.append(fd)
+
+
 def _refuse_finished_run_dir(overrides) -> None:
     """A run pointed at a finished run's folder would rewrite its ``.hydra/`` next to the old results.
 
@@ -624,6 +654,8 @@ def main(argv=None) -> None:
             print(f"error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
     _refuse_finished_run_dir(rest)
+    if "-m" not in rest and "--multirun" not in rest:
+        _claim_run_dir(rest)
     if config_name == "run":
         try:
             _refuse_foreign_checkpoint(config_name, rest)

@@ -214,3 +214,29 @@ def test_multirun_with_failed_jobs_exits_non_zero_and_names_them(tmp_path):
     assert len(failed) == 2 and "2 job(s) of the multirun failed" in res.stderr
     for folder in failed:
         assert str(folder) in res.stderr
+
+
+def test_a_run_folder_in_use_is_refused_naming_the_holder(tmp_path, capsys):
+    """Two processes on one hydra.run.dir: the second is refused at once with the first one's pid,
+    before hydra writes into the folder (the lock is the kernel's: gone when its process ends)."""
+    import fcntl
+
+    folder = tmp_path / "run"
+    folder.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import fcntl, os, sys, time\n"
+        f"fd = os.open({str(folder / '.jaxhybrid.lock')!r}, os.O_RDWR | os.O_CREAT)\n"
+        "fcntl.flock(fd, fcntl.LOCK_EX); os.write(fd, str(os.getpid()).encode()); print('locked', flush=True)\n"
+        "time.sleep(60)\n")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        rc, _, err = _refused(["run", f"hydra.run.dir={folder}"], capsys)
+        assert rc == 2 and f"pid {holder.pid}" in err and str(folder) in err
+        assert not (folder / ".hydra").exists() and not (folder / "run.log").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
+    fd = os.open(folder / ".jaxhybrid.lock", os.O_RDWR)  # free again once the holder is gone
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.close(fd)
