@@ -201,6 +201,9 @@ class RolloutResult(NamedTuple):
     ee_quat: jax.Array | None = None  # (N, 4) executed hand orientations (full-pose tasks)
     angle_error: jax.Array | None = None  # () rad, executed final orientation vs the goal orientation
     path_angle_rms: jax.Array | None = None  # () rad, RMS angle between executed and adapted path orientations
+    # () bool: every input (goal, path, start, theta) and the result (cost, trajectory) is finite; under
+    # jit a NaN goal gives a flagged result (finite=False, reached=False) instead of silent NaNs
+    finite: jax.Array | None = None
 
 
 def _default_dtype():
@@ -611,7 +614,16 @@ def evaluate_rollout(kin, model: HybridModel, problem: HybridProblem, theta: jax
     """
     ik = task_ik_pass(kin, model, problem, theta, nullspace, params, config, store_trajectory=store_ik)
     res = _rollout_from_joint_goal(kin, model, problem, theta, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config)
+    finite = _all_finite(problem.goal, problem.path, problem.q_start, theta, res.cost.total, res.q)
+    res = res._replace(finite=finite, reached=res.reached & finite)
     return res._replace(ik_q=ik.q) if store_ik else res
+
+
+def _all_finite(*arrays) -> jax.Array:
+    out = jnp.asarray(True)
+    for a in arrays:
+        out = out & jnp.all(jnp.isfinite(a))
+    return out
 
 
 def _rollout_from_joint_goal(kin, model, problem, theta, joint_goal, ik_error, ik_sigma, nullspace, params, config):

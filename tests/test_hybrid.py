@@ -173,3 +173,16 @@ def test_step_precisions_are_the_documented_regularisation(setup):
     # the model computes them inside one jitted program (fused float32 inverses of ill-conditioned
     # covariances): equal to 1e-5 relative, entries far below the matrix scale to 1e-7 of it
     np.testing.assert_allclose(model.precisions, want, rtol=1e-5, atol=1e-7 * np.abs(want).max())
+
+
+def test_non_finite_inputs_under_jit_come_back_flagged(setup):
+    """A NaN goal (or theta) inside a user's own jitted evaluate_rollout: finite=False, reached=False."""
+    _, kin, _, _, params, model, nspace, problem = setup
+    fn = jax.jit(lambda p, th: hybrid.evaluate_rollout(kin, model, p, th, nspace, params))
+    theta = jnp.zeros(nspace.num_params)
+    ok = fn(problem, theta)
+    assert bool(ok.finite) and bool(ok.reached)
+    for bad_problem, bad_theta in ((problem._replace(goal=problem.goal.at[1].set(jnp.nan)), theta),
+                                   (problem, theta.at[0].set(jnp.inf))):
+        res = fn(bad_problem, bad_theta)
+        assert not bool(res.finite) and not bool(res.reached)
