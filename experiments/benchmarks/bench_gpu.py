@@ -6,14 +6,24 @@ backend, then timed), ``bench_ik.py`` (chain, MJX) and ``bench_hybrid.py`` (chai
 
 Each section writes its JSON under ``--out`` as soon as it ends; a section is skipped (and listed
 as such) when the remaining time budget is too small for it. The existing benchmarks run as
-subprocesses with their own time limits. The correctness section asserts, on the device itself,
-that the kernel matches the chain backend to 1e-4 rad in every joint and 1e-5 m in the final hand
-position (float32); the command exits non-zero if that fails.
+subprocesses with their own time limits. The correctness section checks, on the device itself,
+the kernel (float32) against two references, the chain backend in float32 and the chain backend
+in float64 (same inputs): a rollout (lane) passes when, in its final joints, the kernel is within
+1e-4 rad of the float32 chain, or no farther from the float64 chain than the float32 chain is
+(times 2, plus 1e-5 rad); the same for the final hand position with 1e-5 m and 1e-6 m. A case
+passes when every lane does; the command exits non-zero otherwise. "How far the float32 chain is"
+is, per lane, the largest distance to the float64 chain of the float32 chain on the inputs and on
+16 copies of them moved by one float32 ulp (random directions): a float32 result is no better than
+its sensitivity to rounding its inputs, and some near-singular lanes jump between two outcomes
+1e-4..1e-3 rad apart at such perturbations. The second branch admits those lanes; a kernel error
+of 1e-3 rad still fails in every well-conditioned lane. ``--inject-kernel-dq 1e-3`` adds such an
+error to the kernel's final joints, to see the check fail.)
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -35,7 +45,10 @@ from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity 
 from jaxhybrid.pallas_ik import PallasKinematics  # noqa: E402
 
 T0 = time.perf_counter()
-TOL_Q, TOL_X = 1e-4, 1e-5
+TOL_Q, TOL_X = 1e-4, 1e-5  # kernel vs the float32 chain
+SLACK_Q, SLACK_X = 1e-5, 1e-6  # kernel vs the float64 chain: <= 2 x (float32 chain vs float64 chain) + slack
+ULP_RUNS = 16  # float32 chain runs on inputs moved by one ulp (the float32 sensitivity of each lane)
+INJECT_DQ = 0.0  # --inject-kernel-dq: added to the kernel's final joints before the check (to see it fail)
 SMOKE = False  # --smoke: tiny sizes, to check the script itself on a CPU
 
 
@@ -95,6 +108,80 @@ def case(robot, n, h, nspace, seed=0, offset=(0.06, -0.05, 0.04), scale=0.3):
             jnp.linspace(1.0, 0.0, n, dtype=jnp.float32))
 
 
+def _x64():
+    """Context in which jax computes in float64."""
+    if hasattr(jax, "enable_x64"):
+        return jax.enable_x64(True)
+    from jax.experimental import enable_x64
+
+    return enable_x64()
+
+
+@functools.partial(jax.jit, static_argnames=("nspace", "feedback"))
+def _chain_pass(kin, q0, path, thetas, phase, params, nspace, feedback):
+    """Chain-backend IK pass; ``kin`` is a jit argument (robots of the same joint layout share it)."""
+    return ik.ik_pass_batch(kin, q0, path, thetas, nspace, phase, 0.01, params, feedback=feedback)
+
+
+@functools.partial(jax.jit, static_argnames=("nspace",))
+def _chain_pass_goals(kin, q0, paths, thetas, phase, params, nspace):
+    """:func:`_chain_pass` vmapped over goals (per-goal paths and parameters)."""
+    return jax.vmap(lambda p, th: ik.ik_pass_batch(kin, q0, p, th, nspace, phase, 0.01, params))(paths, thetas)
+
+
+def _chain_f64(chain, nspace, q0, path, thetas, phase, feedback=True, goals=False):
+    """The chain backend in float64 on the same (float32) inputs, as numpy arrays."""
+    with _x64():
+        f = lambda x: jnp.asarray(np.asarray(x, np.float64))  # noqa: E731
+        params = ik.make_ik_params()
+        if goals:
+            r = _chain_pass_goals(chain, f(q0), f(path), f(thetas), f(phase), params, nspace)
+        else:
+            r = _chain_pass(chain, f(q0), f(path), f(thetas), f(phase), params, nspace, feedback)
+        assert r.q_final.dtype == jnp.float64, r.q_final.dtype
+        return dict(q_final=np.asarray(r.q_final), ee_final=np.asarray(r.ee_final), min_sigma=np.asarray(r.min_sigma))
+
+
+def ulp_moved(x, rng):
+    """``x`` (float32) with every entry moved one ulp up or down (random)."""
+    x = np.asarray(x, np.float32)
+    up = rng.random(x.shape) < 0.5
+    return jnp.asarray(np.where(up, np.nextafter(x, np.float32(np.inf)), np.nextafter(x, np.float32(-np.inf))))
+
+
+def judge(kernel, chain32, chain64, chain32_ulp=()):
+    """The kernel-vs-chain check of one case. Each argument: dict or result with ``q_final`` (..., D)
+    and ``ee_final`` (..., 3), the leading axes being the lanes (rollouts, or goals x rollouts);
+    ``chain32_ulp``: float32 chain results on inputs moved by one ulp.
+
+    Per lane and per quantity (q: max over joints, x: max over the 3 coordinates): ok when the kernel is
+    within TOL of the float32 chain, or its distance to the float64 chain is at most twice the float32
+    chain's (the largest over ``chain32`` and ``chain32_ulp``), plus SLACK. Returns the row fields (the
+    three distances, max over lanes) and the verdict."""
+    get = lambda r, k: np.asarray(r[k] if isinstance(r, dict) else getattr(r, k), np.float64)  # noqa: E731
+    out, ok = {}, True
+    for tag, key, tol, slack in (("q", "q_final", TOL_Q, SLACK_Q), ("x", "ee_final", TOL_X, SLACK_X)):
+        k, a, c = get(kernel, key), get(chain32, key), get(chain64, key)
+        d_k32, d_k64, d_32_64 = (np.max(np.abs(u - v), axis=-1) for u, v in ((k, a), (k, c), (a, c)))
+        d_f32 = d_32_64
+        for r in chain32_ulp:
+            d_f32 = np.maximum(d_f32, np.max(np.abs(get(r, key) - c), axis=-1))
+        lane_ok = (d_k32 <= tol) | (d_k64 <= 2.0 * d_f32 + slack)
+        out[f"max_d{tag}"] = float(np.max(d_k32))  # kernel vs float32 chain
+        out[f"max_d{tag}_kernel_vs_f64"] = float(np.max(d_k64))
+        out[f"max_d{tag}_chain32_vs_f64"] = float(np.max(d_32_64))
+        out[f"max_d{tag}_chain32_ulp_vs_f64"] = float(np.max(d_f32))  # incl. the one-ulp runs
+        out[f"lanes_d{tag}_over_tol"] = int(np.sum(d_k32 > tol))  # lanes that needed the float64 branch
+        out[f"lanes_d{tag}_failing"] = int(np.sum(~lane_ok))
+        ok &= bool(np.all(lane_ok))
+    out["lanes"] = int(np.prod(get(kernel, "q_final").shape[:-1]))
+    out["ulp_runs"] = len(chain32_ulp)
+    out["pass_vs_chain32_only"] = out["max_dq"] <= TOL_Q and out["max_dx"] <= TOL_X  # the former criterion
+    out["finite"] = bool(np.all(np.isfinite(get(kernel, "q_final"))))
+    out["pass"] = bool(ok and out["finite"])
+    return out
+
+
 def env_section():
     info = dict(jax=jax.__version__, jaxlib=getattr(jax.lib, "__version__", None), devices=[str(d) for d in jax.devices()],
                 platform=jax.default_backend(), dtype="float32", python=sys.version.split()[0])
@@ -114,7 +201,8 @@ def env_section():
 
 
 def pallas_check_section(kernel_opts):
-    """Kernel vs chain on every robot and null-space parameterisation (+ open loop, + vmapped goals)."""
+    """Kernel vs chain (float32 and float64) on every robot and null-space parameterisation
+    (+ open loop, + vmapped goals); see :func:`judge`."""
     rows, ok = [], True
     params = ik.make_ik_params()
     for rname, robot in robots().items():
@@ -128,21 +216,29 @@ def pallas_check_section(kernel_opts):
                 q0, path, thetas, phase = case(robot, steps, lanes, nspace, seed=len(rows))
                 row = dict(robot=rname, nullspace=nname, feedback=feedback, steps=steps, H=lanes)
                 try:
-                    f = lambda k, th: ik.ik_pass_batch(k, q0, path, th, nspace, phase, 0.01, params, feedback=feedback)  # noqa: E731
-                    a = jax.jit(lambda th: f(chain, th))(thetas)
                     t = time.perf_counter()
-                    b = jax.jit(lambda th: f(pk, th))(thetas)
+                    a = jax.block_until_ready(_chain_pass(chain, q0, path, thetas, phase, params, nspace, feedback))
+                    row["chain32_compile_and_run_s"] = time.perf_counter() - t
+                    t = time.perf_counter()
+                    b = jax.jit(lambda th: ik.ik_pass_batch(pk, q0, path, th, nspace, phase, 0.01, params,
+                                                            feedback=feedback))(thetas)
                     jax.block_until_ready(b)
                     row["kernel_compile_and_run_s"] = time.perf_counter() - t
-                    row.update(max_dq=float(jnp.max(jnp.abs(a.q_final - b.q_final))),
-                               max_dx=float(jnp.max(jnp.abs(a.ee_final - b.ee_final))),
-                               max_dsigma=float(jnp.max(jnp.abs(a.min_sigma - b.min_sigma))),
+                    t = time.perf_counter()
+                    c = _chain_f64(chain, nspace, q0, path, thetas, phase, feedback)
+                    row["chain64_compile_and_run_s"] = time.perf_counter() - t
+                    t, rng = time.perf_counter(), np.random.default_rng(1000 + len(rows))
+                    ulp = [_chain_pass(chain, ulp_moved(q0, rng), ulp_moved(path, rng), ulp_moved(thetas, rng), phase,
+                                       params, nspace, feedback) for _ in range(ULP_RUNS)]
+                    row["chain32_ulp_runs_s"] = time.perf_counter() - t
+                    row.update(judge(dict(q_final=np.asarray(b.q_final, np.float64) + INJECT_DQ, ee_final=b.ee_final),
+                                     a, c, ulp))
+                    row.update(max_dsigma=float(jnp.max(jnp.abs(a.min_sigma - b.min_sigma))),
+                               min_sigma_f64=float(np.min(c["min_sigma"])),
                                max_d_final_error=float(jnp.max(jnp.abs(a.final_error - b.final_error))),
                                max_d_violation=float(jnp.max(jnp.abs(a.max_limit_violation - b.max_limit_violation))),
                                max_d_damping=(float(jnp.max(jnp.abs(a.max_damping - b.max_damping)))
-                                              if a.max_damping is not None else None),
-                               finite=bool(jnp.all(jnp.isfinite(b.q_final))))
-                    row["pass"] = row["finite"] and row["max_dq"] <= TOL_Q and row["max_dx"] <= TOL_X
+                                              if a.max_damping is not None else None))
                 except Exception as e:  # noqa: BLE001
                     row.update(error=f"{type(e).__name__}: {e}"[:2000], traceback=traceback.format_exc()[-3000:])
                     row["pass"] = False
@@ -160,17 +256,23 @@ def pallas_check_section(kernel_opts):
     th_b = thetas[None] * jnp.linspace(0.5, 1.5, goals)[:, None, None]
     row = dict(robot="coman", nullspace="rbf", feedback=True, steps=n, H=33, goals=goals, vmapped=True)
     try:
-        g = lambda k: jax.jit(jax.vmap(lambda p, th: ik.ik_pass_batch(k, q0, p, th, nspace, phase, 0.01, params)))(paths, th_b)  # noqa: E731
-        a, b = g(chain), g(pk)
-        row.update(max_dq=float(jnp.max(jnp.abs(a.q_final - b.q_final))),
-                   max_dx=float(jnp.max(jnp.abs(a.ee_final - b.ee_final))))
-        row["pass"] = row["max_dq"] <= TOL_Q and row["max_dx"] <= TOL_X
+        a = _chain_pass_goals(chain, q0, paths, th_b, phase, params, nspace)
+        b = jax.jit(jax.vmap(lambda p, th: ik.ik_pass_batch(pk, q0, p, th, nspace, phase, 0.01, params)))(paths, th_b)
+        c = _chain_f64(chain, nspace, q0, paths, th_b, phase, goals=True)
+        rng = np.random.default_rng(2000)
+        ulp = [_chain_pass_goals(chain, ulp_moved(q0, rng), ulp_moved(paths, rng), ulp_moved(th_b, rng), phase, params,
+                                 nspace) for _ in range(ULP_RUNS)]
+        row.update(judge(dict(q_final=np.asarray(b.q_final, np.float64) + INJECT_DQ, ee_final=b.ee_final), a, c, ulp))
+        row["min_sigma_f64"] = float(np.min(c["min_sigma"]))
     except Exception as e:  # noqa: BLE001
         row.update(error=f"{type(e).__name__}: {e}"[:2000], traceback=traceback.format_exc()[-3000:], **{"pass": False})
     ok &= row["pass"]
     rows.append(row)
     print(json.dumps({k: v for k, v in row.items() if k != "traceback"}), flush=True)
-    return dict(tolerance=dict(q_rad=TOL_Q, x_m=TOL_X), all_pass=bool(ok), rows=rows), ok
+    rule = ("per lane and per quantity: |kernel - chain32| <= tol, or |kernel - chain64| <= 2 max(|chain32 - chain64|, "
+            f"|chain32(inputs moved 1 ulp) - chain64| over {ULP_RUNS} runs) + slack; a case passes when every lane does")
+    return dict(tolerance=dict(q_rad=TOL_Q, x_m=TOL_X), slack_vs_f64=dict(q_rad=SLACK_Q, x_m=SLACK_X), rule=rule,
+                ulp_runs=ULP_RUNS, injected_kernel_dq=INJECT_DQ, all_pass=bool(ok), rows=rows), ok
 
 
 def pallas_ik_section(budget, runs=5):
@@ -265,9 +367,11 @@ def main():
     ap.add_argument("--hybrid-updates", type=int, default=250)
     ap.add_argument("--tag", default="gpu")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes (checks the script on a CPU)")
+    ap.add_argument("--inject-kernel-dq", type=float, default=0.0,
+                    help="add this (rad) to the kernel's final joints in pallas_check (to see the check fail)")
     args = ap.parse_args()
-    global SMOKE
-    SMOKE = args.smoke
+    global SMOKE, INJECT_DQ
+    SMOKE, INJECT_DQ = args.smoke, args.inject_kernel_dq
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {"sections": {}}
