@@ -189,6 +189,7 @@ class HybridPolicy:
             raise InvalidInputError("kinematics", f"full-pose (orientation) tasks run on the 'chain' backend, got "
                                                   f"{kinematics!r}")
         log: list[str] = []
+        _check_units(demos, robot, log)
         durations = _durations(demos)
         time = np.asarray(demos.time, float)
         spans = time[:, -1] - time[:, 0]
@@ -548,6 +549,26 @@ def _check_same_kinematics(path, robot, arrays: dict) -> None:
     if changed:
         raise InvalidInputError("robot", f"{path} was fitted for another kinematic chain than {robot.name!r} has now "
                                          f"(changed: {', '.join(changed)}); refit the policy on this robot")
+
+
+def _check_units(demos, robot, log: list) -> None:
+    """Warn when the demonstrations' numbers look like other units than the robot's (rad/m): hinge angles
+    far beyond every limit and beyond 2 pi (degrees?), hand paths of tens of metres (mm or cm?)."""
+    q = np.asarray(demos.joints, float)
+    hinge = np.array([t == "hinge" for t in robot.joint_types])
+    lo, hi = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    if hinge.any():
+        qa = np.abs(q[..., hinge])
+        span = np.where(np.isfinite(hi - lo), hi - lo, 2 * np.pi)[hinge]
+        far = (q[..., hinge] < lo[hinge] - span) | (q[..., hinge] > hi[hinge] + span)
+        if np.nanmax(qa) > 2 * np.pi and far.mean() > 0.05:
+            _warn(f"demos.joints: hinge angles up to {np.nanmax(qa):.1f} and {100 * far.mean():.0f} % of the samples "
+                  "more than a joint range beyond the limits: are they in degrees? The robot's joints are in "
+                  "radians (np.radians(joints))", log)
+    x = np.asarray(demos.cartesian, float)
+    if x.size and np.nanmax(np.abs(x)) > 10.0:
+        _warn(f"demos.cartesian: hand positions up to {np.nanmax(np.abs(x)):.1f} from the origin: are they in mm or "
+              "cm? Positions are in metres", log)
 
 
 def _pose_kinematics(robot, chain):

@@ -252,3 +252,22 @@ def test_load_refuses_damaged_arrays_and_a_changed_robot(planar, tmp_path):
     longer = jh.load_robot(jh.robot.planar_xml(3, link_length=0.5), ee="ee")
     with pytest.raises(InvalidInputError, match="changed: link offsets"):
         HybridPolicy.load(path, robot=longer)
+
+
+def test_demos_in_other_units_get_a_warning_naming_the_likely_cause():
+    robot = jh.planar_arm(3)
+    demos = _planar_demos(robot)
+    in_degrees = demos._replace(joints=np.degrees(demos.joints) + 90.0)
+    with pytest.warns(DataWarning, match="in degrees"):
+        with pytest.raises(JaxHybridError):  # the demos' mean start posture is then beyond the limits
+            HybridPolicy.fit(in_degrees, robot, num_components=2)
+    import warnings
+
+    in_mm = demos._replace(cartesian=demos.cartesian * 1000.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            HybridPolicy.fit(in_mm, robot, num_components=2)
+        except JaxHybridError:
+            pass
+    assert any("are they in mm or cm" in str(w.message) for w in caught)
