@@ -177,7 +177,18 @@ def _source_name(source) -> str:
 def _resolve_ee(m: mujoco.MjModel, ee: str, where: str = "the model") -> tuple[str, int, int]:
     sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
     bodies = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
-    if ee in sites:
+    kind = None
+    if ee.startswith(("site:", "body:")):  # an explicit kind: "site:tool" / "body:hand"
+        kind, ee = ee.split(":", 1)
+        if kind == "site" and ee not in sites or kind == "body" and not (ee in bodies and bodies.index(ee) > 0):
+            valid = [s for s in sites if s] if kind == "site" else [b for b in bodies[1:] if b]
+            raise UnknownNameError(f"end-effector {kind}", ee, valid or [f"(no {kind}s)"], where)
+    elif ee in sites and ee in bodies and bodies.index(ee) > 0:
+        from jaxhybrid.errors import InvalidInputError
+
+        raise InvalidInputError("ee", f"{ee!r} is both a site and a body of {where}; say which: ee='site:{ee}' or "
+                                      f"ee='body:{ee}'")
+    if ee in sites and kind != "body":
         sid = sites.index(ee)
         return "site", sid, int(m.site_bodyid[sid])
     if ee in bodies and bodies.index(ee) > 0:

@@ -123,3 +123,17 @@ def test_model_errors():
         load_robot(planar_xml(2), ee="ee", held={"joint0": 0.0})
     with pytest.raises(InvalidInputError, match=r"^q: "):
         planar_arm(2).reference_fk_and_jacobian([0.0, 0.0, 0.0])
+
+
+def test_an_end_effector_name_of_a_site_and_a_body_is_refused_unless_qualified():
+    from jaxhybrid.errors import InvalidInputError
+
+    xml = """<mujoco><worldbody><body name="tip"><joint name="j0" axis="0 0 1"/><geom size="0.05"/>
+      <body name="b1" pos="0.3 0 0"><joint name="j1" axis="0 0 1"/><geom size="0.05"/>
+      <site name="tip" pos="0.2 0 0"/></body></body></worldbody></mujoco>"""
+    with pytest.raises(InvalidInputError, match="both a site and a body.*ee='site:tip'"):
+        load_robot(xml, ee="tip")
+    site = load_robot(xml, ee="site:tip")
+    body = load_robot(xml, ee="body:tip")
+    assert (site.ee_kind, body.ee_kind) == ("site", "body")
+    assert site.num_dofs == 2 and body.num_dofs == 1
