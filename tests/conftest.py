@@ -6,16 +6,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-# The suite is bound by XLA:CPU compilation (hundreds of small programs, each compiled once). LLVM's
-# code optimisation is switched off for the tests (and the CLI children, which inherit the
-# environment): the same HLO programs run, about a third faster to compile and slower to run, with
-# float32 results equal to the optimised build's to rounding (~1e-7 relative). Timings are never
-# taken in tests; the benchmarks use the default level.
-if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-
-import jax  # noqa: E402
-import pytest  # noqa: E402
+import jax
+import pytest
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 

@@ -49,6 +49,8 @@ def test_keyboard_interrupt_reaches_the_caller_while_the_worker_is_busy():
         release.wait(10.0)
         return 1
 
+    # Python's own Ctrl-C handler, whatever an earlier test in this worker process installed
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
     t0 = time.perf_counter()
     timer.start()
@@ -58,6 +60,7 @@ def test_keyboard_interrupt_reaches_the_caller_while_the_worker_is_busy():
     finally:
         release.set()
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert time.perf_counter() - t0 < 2.0  # not the 10 s of the call
 
 
