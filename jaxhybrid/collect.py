@@ -298,6 +298,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     against = args.against or (settings[0] if settings else "goal")
     if against not in settings + ["goal", "method", "job"]:
+        # the full key of the command line names a sweep's axis too (optimizer.c -> c), and the short one
+        # a multirun's setting (c -> optimizer.c)
+        leaf = against.split(".")[-1]
+        same = [n for n in settings if n.split(".")[-1] == leaf or (leaf == "seed" and n == "seeds")]
+        if len(same) == 1:
+            against = same[0]
+    if against not in settings + ["goal", "method", "job"]:
         print(f"error: --against {against!r} is not a setting of this folder; settings that vary: "
               f"{', '.join(settings) or 'none'} (or goal, method, job)", file=sys.stderr)
         return 2

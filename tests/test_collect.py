@@ -129,6 +129,10 @@ def test_sweep_folder_and_a_multirun_of_sweeps(tmp_path):
     assert all(r["wall_s"] == pytest.approx(4.0 / 6) for r in rows)
     assert collect.main([str(folder), "--metric", "final_cost", "--against", "c"]) == 0
     assert (folder / "summary_final_cost_vs_c.png").is_file()
+    (folder / "summary_final_cost_vs_c.png").unlink()
+    # the command line's full key names the sweep's axis too (the README's form)
+    assert collect.main([str(folder), "--metric", "final_cost", "--against", "optimizer.c"]) == 0
+    assert (folder / "summary_final_cost_vs_c.png").is_file()
     assert (folder / "summary.md").read_text().count("\n| sweep |") == 6
     # hydra multirun over a structural setting, each job a sweep
     root = tmp_path / "mr"
