@@ -21,6 +21,7 @@ ranges written in radians become tiny).
 from __future__ import annotations
 
 import dataclasses
+import threading
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -119,7 +120,7 @@ class Robot:
         Uses ``mj_kinematics``, ``mj_comPos`` and ``mj_jacSite``/``mj_jacBody``.
         """
         m = self.model
-        d = mujoco.MjData(m)
+        d = _scratch_data(m)  # one MjData per model and thread: allocating one per call was most of the cost
         d.qpos[:] = self.full_qpos(q)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -137,6 +138,22 @@ class Robot:
         lo = np.where(np.isfinite(self.lower), self.lower, -np.pi) + margin
         hi = np.where(np.isfinite(self.upper), self.upper, np.pi) - margin
         return rng.uniform(lo, hi, size=(num, self.num_dofs))
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch_data(m: mujoco.MjModel) -> mujoco.MjData:
+    """A reusable ``MjData`` of ``m`` for this thread (kinematics read only qpos, so reuse is exact)."""
+    cache = getattr(_SCRATCH, "data", None)
+    if cache is None:
+        cache = _SCRATCH.data = {}
+    entry = cache.get(id(m))
+    if entry is None or entry[0] is not m:
+        if len(cache) > 16:
+            cache.clear()
+        entry = cache[id(m)] = (m, mujoco.MjData(m))
+    return entry[1]
 
 
 def _compile(source: str | Path) -> mujoco.MjModel:
