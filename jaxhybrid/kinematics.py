@@ -160,27 +160,22 @@ def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
     hinge = jnp.asarray(kin.hinge_mask)
     sin, cos = sincos(q)
 
-    # The carry is the running frame as 12 separate entries of the batch shape (not a stacked
-    # (3, 3, *B) block): every update is then one elementwise fusion per entry, which XLA:CPU keeps
-    # in registers across the batch (measured at H = 1024 on COMAN: ~1.2-1.5x faster than the stacked form).
     def body(carry, xs):
         rot_m, pos_m = carry
         rc, pc, c, s, qi, h = xs
-        rot = [[rot_m[r][0] * rc[0, k] + rot_m[r][1] * rc[1, k] + rot_m[r][2] * rc[2, k] for k in range(3)]
-               for r in range(3)]
-        pos = [pos_m[r] + rot_m[r][0] * pc[0] + rot_m[r][1] * pc[1] + rot_m[r][2] * pc[2] for r in range(3)]
-        z = [rot[r][2] for r in range(3)]
-        c = jnp.where(h, c, 1.0)
-        s = jnp.where(h, s, 0.0)
-        t = jnp.where(h, 0.0, qi)
-        rot_n = [[c * rot[r][0] + s * rot[r][1], c * rot[r][1] - s * rot[r][0], rot[r][2]] for r in range(3)]
-        pos_n = [pos[r] + t * z[r] for r in range(3)]
-        return (rot_n, pos_n), (jnp.stack(z), jnp.stack(pos))
+        rot = _matmul(rot_m, rc, nb)
+        pos = pos_m + _rotate(rot_m, _expand(pc, nb))
+        z = rot[:, 2]
+        c = jnp.where(h, c, 1.0)[None]
+        s = jnp.where(h, s, 0.0)[None]
+        t = jnp.where(h, 0.0, qi)[None]
+        x, y = rot[:, 0], rot[:, 1]
+        rot_n = jnp.stack([c * x + s * y, c * y - s * x, z], axis=1)
+        return (rot_n, pos + t * z), (z, pos)
 
-    one, zero = jnp.ones(batch, dtype), jnp.zeros(batch, dtype)
-    init = ([[one if r == k else zero for k in range(3)] for r in range(3)], [zero, zero, zero])
-    (rot_l, pos_l), (axes, anchors) = jax.lax.scan(body, init, (rot_c, pos_c, cos, sin, q, hinge))
-    rot, pos = jnp.stack([jnp.stack(row) for row in rot_l]), jnp.stack(pos_l)
+    eye = jnp.broadcast_to(_expand(jnp.eye(3, dtype=dtype), nb), (3, 3) + batch)
+    zero = jnp.zeros((3,) + batch, dtype)
+    (rot, pos), (axes, anchors) = jax.lax.scan(body, (eye, zero), (rot_c, pos_c, cos, sin, q, hinge))
     ee_pos = pos + _rotate(rot, _expand(jnp.asarray(kin.ee_local, dtype), nb))
     return ChainFrames(axes=axes, anchors=anchors, rot=rot, pos=pos, ee_pos=ee_pos)
 
