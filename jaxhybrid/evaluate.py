@@ -72,6 +72,11 @@ def _pose_quats(policy, demos) -> np.ndarray:
     return hybrid.check_demo_quats(demos, policy.kin)
 
 
+#: The folds' start hand poses as one compiled call each (eagerly, the chain walk was ~40 small compiles).
+_fk_batch = jax.jit(lambda kin, q: jax.vmap(kin.fk)(q))
+_fk_pose_batch = jax.jit(lambda kin, q: jax.vmap(kin.fk_pose)(q))
+
+
 def fit_folds(policy, demos):
     """All M leave-one-out models in one compiled call (leading axis M), with the EM diagnostics."""
     pose = policy.orientation
@@ -84,13 +89,13 @@ def fit_folds(policy, demos):
         kw["orientation_chart"] = policy.config.orientation_chart
     if not pose:
         cart, joints = fold_arrays(demos)
-        x_starts = jax.vmap(policy.kin.fk)(starts)
+        x_starts = _fk_batch(policy.kin, starts)
         fit = jax.jit(jax.vmap(
             lambda c, j, q, x: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper, policy.params.d_floor,
                                                        **kw)))
         return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
     cart, joints, quats = fold_arrays(demos._replace(quats=_pose_quats(policy, demos)), quats=True)
-    x_starts, quat_starts = jax.vmap(policy.kin.fk_pose)(starts)
+    x_starts, quat_starts = _fk_pose_batch(policy.kin, starts)
     fit = jax.jit(jax.vmap(
         lambda c, j, q, x, qu, q0: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper,
                                                            policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
@@ -200,14 +205,15 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     fit_s = time.perf_counter() - t0
     say(f"[loo] fitted {m} folds in one call ({fit_s:.1f} s)")
     dtype = policy.model.q_start.dtype
+    # one compiled call each (eagerly these were ~20 small compiles)
     if pose:  # the goal orientation is the held-out demo's last one
-        problems = jax.vmap(lambda mdl, g, gq: hybrid.make_problem(mdl, g, policy.config, goal_quat=gq))(
+        problems = jax.jit(jax.vmap(lambda mdl, g, gq: hybrid.make_problem(mdl, g, policy.config, goal_quat=gq)))(
             models, jnp.asarray(goals, dtype), jnp.asarray(held_quat[:, -1], dtype))
     else:
-        problems = jax.vmap(lambda mdl, g: hybrid.make_problem(mdl, g, policy.config))(models, jnp.asarray(goals, dtype))
-    base = jax.random.key(seed)
-    keys = jax.vmap(lambda k: jax.vmap(lambda r: jax.random.fold_in(jax.random.fold_in(base, k), r))(
-        jnp.arange(num_seeds)))(jnp.arange(m))
+        problems = jax.jit(jax.vmap(lambda mdl, g: hybrid.make_problem(mdl, g, policy.config)))(
+            models, jnp.asarray(goals, dtype))
+    keys = jax.jit(lambda base: jax.vmap(lambda k: jax.vmap(lambda r: jax.random.fold_in(jax.random.fold_in(base, k), r))(
+        jnp.arange(num_seeds)))(jnp.arange(m)))(jax.random.key(seed))
 
     results, timing, arrays = {}, {"fit_s": fit_s}, {}
     ctx = policy.context(settings)

@@ -10,12 +10,14 @@ deserialises it and compiles the small wrapper around it, which the persistent c
 Typed PRNG keys are passed as their raw key data inside the exported program (``jax.random.key_data``
 / ``wrap_key_data``), since exported signatures hold plain arrays.
 
-A damaged or foreign file is ignored (re-exported and rewritten atomically), never an error.
+A damaged or foreign file is ignored (re-exported and rewritten atomically), never an error; the
+files are read with an unpickler that resolves only jax and jaxhybrid classes.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import logging
 import os
 import pickle
@@ -39,6 +41,17 @@ def source_digest() -> str:
         h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
+
+
+class _TreeUnpickler(pickle.Unpickler):
+    """Reads the program files only: a dict of bytes and a pytree structure. Classes are resolved
+    only from jax/jaxlib (``PyTreeDef``, the registry) and jaxhybrid (the result NamedTuples), so a
+    foreign file in the cache folder cannot run code on load; anything else is a damaged file."""
+
+    def find_class(self, module, name):
+        if module.split(".")[0] in ("jax", "jaxlib", "jaxhybrid"):
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"refusing class {module}.{name} in an exported-program file")
 
 
 def _is_key(x) -> bool:
@@ -78,7 +91,7 @@ def compile_exported(fn: Callable, args: tuple, *, name: str, key: str, folder: 
     exported, out_tree, hit = None, None, False
     if path.exists():
         try:
-            blob = pickle.loads(path.read_bytes())
+            blob = _TreeUnpickler(io.BytesIO(path.read_bytes())).load()
             exported, out_tree = jax.export.deserialize(bytearray(blob["exported"])), blob["out_tree"]
             hit = True
         except Exception as exc:  # a damaged or foreign file: export again

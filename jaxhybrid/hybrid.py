@@ -432,7 +432,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
 _fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
 _pose_coordinates_jit = jax.jit(pose_coordinates)
 #: The goal-independent precomputation as one program (eagerly it was ~50 small compiles, ~6 s cold).
-_assemble_jit = jax.jit(lambda *args, **kwargs: _assemble(*args, **kwargs))
+_assemble_jit = jax.jit(_assemble)
 _fk_jit = jax.jit(lambda kin, q: kin.fk(q))
 _fk_pose_jit = jax.jit(lambda kin, q: kin.fk_pose(q))
 _pose_coordinates_at_jit = jax.jit(pose_coordinates_at)

@@ -317,9 +317,6 @@ def ik_increment(kin, q: jax.Array, dxi: jax.Array, null_velocity: jax.Array, dt
     Returns:
         ``(dq, sigma_min)``: (D,) and (). Vmappable over every array argument.
     """
-    if isinstance(kin, ChainKinematics):
-        dq, sigma = ik_increments(kin, q[None], dxi[None], null_velocity[None], dt, params)
-        return dq[0], sigma[0]
     _, jac = kin.fk_and_jacobian(q)
     dq, sigma, _ = _dls_step(jac, dxi, null_velocity, dt, params)
     return dq, sigma

@@ -142,7 +142,7 @@ def _expand(x, ndim: int):
 
 
 def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
-    """Every joint's world axis and anchor and the end-effector point at ``q`` (D, *B).
+    r"""Every joint's world axis and anchor and the end-effector point at ``q`` (D, *B).
 
     One ``lax.scan`` over the joints carries the previous joint frame after its motion (R, p):
 
@@ -181,8 +181,8 @@ def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
 
 
 def _matmul(a, b, nb: int):
-    """``a @ b`` for a (3, 3, *B) frame and a (3, 3) constant (or (3, 3, *B)), batch-last."""
-    b = b if b.ndim == 2 + nb else _expand(b, nb)
+    """``a @ b`` for a (3, 3, *B) frame and a (3, 3) constant, batch-last."""
+    b = _expand(b, nb)
     return jnp.stack([a[:, 0] * b[0:1, c] + a[:, 1] * b[1:2, c] + a[:, 2] * b[2:3, c] for c in range(3)], axis=1)
 
 
@@ -194,7 +194,7 @@ def cross(a, b):
 
 
 def position_rows(kin: ChainKinematics, axes, anchors, point) -> jax.Array:
-    """(3, D, *B) geometric position Jacobian of ``point`` (3, *B) from the joint axes and anchors.
+    r"""(3, D, *B) geometric position Jacobian of ``point`` (3, *B) from the joint axes and anchors.
 
     Column i is :math:`z_i \times (p - a_i)` for a hinge and :math:`z_i` for a slide.
     """

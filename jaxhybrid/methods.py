@@ -35,7 +35,7 @@ from jaxhybrid import hybrid
 from jaxhybrid.costs import CostParts
 from jaxhybrid.errors import InvalidInputError, UnknownNameError
 from jaxhybrid.gradient import run_gradient
-from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, run_search
+from jaxhybrid.search import SearchConfig, SearchParams, run_search
 from jaxhybrid.tracking import ReferenceTracking
 
 _PRIORS = ("pdmp", "demos")
@@ -243,9 +243,6 @@ def search_params(ctx: MethodContext, dtype) -> SearchParams:
     when ``ctx`` is a jit argument; :class:`MethodSettings` validated them when it was built)."""
     num = ctx.nullspace.num_params
     c, sig = ctx.number("c"), ctx.number("sigma_eps")
-    if not isinstance(c, jax.Array) and not isinstance(sig, jax.Array):  # concrete: the validated constructor
-        out = make_search_params(num, c=c, sigma_eps=sig)
-        return jax.tree.map(lambda a: jnp.asarray(a, dtype), out)
     return SearchParams(c=jnp.asarray(c, dtype), noise_chol=jnp.sqrt(jnp.asarray(sig, dtype)) * jnp.eye(num, dtype=dtype))
 
 

@@ -149,45 +149,25 @@ def compile_call(fn: Callable, *args, label: str) -> tuple[Any, float]:
 def compile_many(stages: dict, *, label: str = "stages", export_folder=None, export_key: str = "") -> dict:
     """Compile several independent programs concurrently: ``{name: (fn, args)}`` -> ``{name: (compiled, seconds)}``.
 
-    Each is traced and lowered in turn (tracing holds the GIL), then all XLA compilations run at
-    once in a thread pool (XLA releases the GIL), so independent stages overlap on a multi-core
-    machine. ``seconds`` is each stage's own lower + compile time; one progress line covers them.
-
-    With ``export_folder`` the traced programs are kept there (:mod:`jaxhybrid.export_cache`, keyed
-    by ``export_key`` and the arguments): a warm run skips tracing and lowering.
+    Each stage is traced, lowered and compiled in a thread of a pool: tracing holds the GIL, XLA
+    compilation releases it, so independent stages overlap on a multi-core machine. ``seconds`` is
+    each stage's own time; one progress line covers them. With ``export_folder`` the traced programs
+    are kept there (:func:`jaxhybrid.export_cache.compile_exported`, keyed by ``export_key`` and the
+    arguments), so a warm run skips tracing and lowering.
     """
     import concurrent.futures
 
-    import jax
+    from jaxhybrid.export_cache import compile_exported
 
-    if export_folder is not None:
-        from jaxhybrid.export_cache import compile_exported
-
-        def one_exported(name):
-            t0 = time.perf_counter()
-            fn, args = stages[name]
-            compiled, hit = compile_exported(fn, args, name=name, key=export_key, folder=export_folder)
+    def one(name):
+        t0 = time.perf_counter()
+        fn, args = stages[name]
+        compiled, hit = compile_exported(fn, args, name=name, key=export_key, folder=export_folder)
+        if export_folder is not None:
             log.info("%s: traced program %s", name, "read from disk" if hit else "exported")
-            return compiled, time.perf_counter() - t0
-
-        def work_exported():
-            with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(stages))) as pool:
-                futures = {name: pool.submit(one_exported, name) for name in stages}
-                return {name: f.result() for name, f in futures.items()}
-
-        return call(work_exported, label=f"compiling {label} ({', '.join(stages)})")
+        return compiled, time.perf_counter() - t0
 
     def work():
-        lowered, t_lower = {}, {}
-        for name, (fn, args) in stages.items():
-            t0 = time.perf_counter()
-            lowered[name] = jax.jit(fn).lower(*args)
-            t_lower[name] = time.perf_counter() - t0
-
-        def one(name):
-            t0 = time.perf_counter()
-            return lowered[name].compile(), t_lower[name] + time.perf_counter() - t0
-
         with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(stages))) as pool:
             futures = {name: pool.submit(one, name) for name in stages}
             return {name: f.result() for name, f in futures.items()}

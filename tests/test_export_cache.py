@@ -54,3 +54,23 @@ def test_damaged_program_file_is_ignored_and_rewritten(tmp_path):
     assert not hit
     np.testing.assert_allclose(out(*args)["q"], jax.jit(fn)(*args)["q"], rtol=1e-6, atol=1e-7)
     assert compile_exported(fn, args, name="ik", key="k", folder=tmp_path)[1]
+
+
+def test_a_file_naming_other_classes_is_refused_not_run(tmp_path):
+    """The program files are read with an unpickler limited to jax / jaxhybrid classes."""
+    import os
+    import pickle
+
+    fn, args, _ = _setup()
+    compile_exported(fn, args, name="ik", key="k", folder=tmp_path)
+    (path,) = tmp_path.glob("ik-*.jaxexport")
+    marker = tmp_path / "ran"
+
+    class Evil:
+        def __reduce__(self):
+            return os.system, (f"touch {marker}",)
+
+    path.write_bytes(pickle.dumps({"exported": b"", "out_tree": Evil()}))
+    out, hit = compile_exported(fn, args, name="ik", key="k", folder=tmp_path)
+    assert not hit and not marker.exists()
+    np.testing.assert_allclose(out(*args)["q"], jax.jit(fn)(*args)["q"], rtol=1e-6, atol=1e-7)

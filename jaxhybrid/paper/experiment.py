@@ -366,12 +366,10 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
 
     # ---- reward-weighted policy search: goals x runs in one call per chunk of updates
     theta0 = jnp.zeros((num_goals, num_runs, nspace.num_params), jnp.float32)
-    search_chunk = fns["search"][0]
     key = jax.random.key(int(cfg["seed"]))
     num_chunks = num_updates // sconfig.num_updates
     keys = jax.random.split(key, num_chunks * num_goals * num_runs).reshape(num_chunks, num_goals, num_runs)
     consts = traced_constants(st)
-    rec = ck_stages.get("search", {})
     start = int(rec.get("chunk", 0))
     theta, done_trace = theta0, None
     if start:
