@@ -8,7 +8,7 @@ Teacher families (jaxhybrid.paper.teacher): per family ``--sets`` demonstration 
 ``person = i``, demo seed i), each fitted on its own, ``--goals-per-set`` random reachable goals per
 set (one run each, all goals of a set and method in one jitted call), ground truth = the set's
 teacher demonstrating that goal. Sawyer: leave-one-demo-out on the 15 participant demos
-(:func:`jaxhybrid.evaluate.leave_one_out`). Joint score: RMS over samples and joints, degrees.
+(:func:`jaxhybrid.app.evaluate.leave_one_out`). Joint score: RMS over samples and joints, degrees.
 """
 
 from __future__ import annotations
@@ -23,14 +23,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid import datasets, hybrid, variants
-from jaxhybrid.demos import make_demonstrations
-from jaxhybrid.evaluate import leave_one_out
-from jaxhybrid.methods import MethodSettings
+from jaxhybrid.demos import datasets
+from jaxhybrid.methods import hybrid
+from jaxhybrid.methods import variants
+from jaxhybrid.demos.demonstrations import make_demonstrations
+from jaxhybrid.app.evaluate import leave_one_out
+from jaxhybrid.methods.registry import MethodSettings
 from jaxhybrid.paper.coman import coman
 from jaxhybrid.paper.experiment import sample_reachable_goals
 from jaxhybrid.paper.teacher import FAMILIES, demo_sets
-from jaxhybrid.policy import HybridPolicy
+from jaxhybrid.app.policy import HybridPolicy
 
 BASELINES = ("theta0", "joint_prior", "mean_of_demos")
 COLUMNS = ("theta0", "joint_prior", "mean_of_demos", "joint_pdmp", "hybrid", "hybrid_residual")
@@ -64,7 +66,7 @@ def summarise(eq: dict, eg: dict, nb: dict, variant: str = "hybrid_residual") ->
 def run_families(robot, families, args, vs: variants.ResidualSettings, say) -> dict:
     """Every set of every family: fitted one by one, then each method runs over all sets and goals
     in one jitted call (vmap over sets of vmap over goals)."""
-    from jaxhybrid.methods import get_method
+    from jaxhybrid.methods.registry import get_method
 
     lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
     hyb = MethodSettings(num_updates=args.family_updates, num_rollouts=args.rollouts)

@@ -1,18 +1,28 @@
 """jaxhybrid: hybrid probabilistic trajectory optimisation with null-space exploration, in JAX.
 
 Implements Huang, Silvério, Rozo and Caldwell, "Hybrid Probabilistic Trajectory Optimization Using
-Null-Space Exploration", ICRA 2018, as pure, jit/vmap-friendly functions. One module per concept:
-``gmm`` (EM), ``gmr``, ``dmp``, ``pdmp`` (probabilistic DMP), ``demos``, ``robot`` / ``kinematics`` /
-``mjx_kinematics``, ``ik``, ``nullspace``, ``costs``, ``hybrid`` (Algorithm 1), ``search`` (eq. 15),
-``gradient``, ``cmaes``, ``sharding``. The paper's application (COMAN, teacher, experiment, figures)
-is the subpackage ``jaxhybrid.paper``.
+Null-Space Exploration", ICRA 2018, as pure, jit/vmap-friendly functions. The subpackages are the
+layers, each importing only those below it:
+
+* ``jaxhybrid.primitives``: GMM (EM), GMR, DMP, probabilistic DMP, quaternion DMP; no robot, no method.
+* ``jaxhybrid.kinematics``: robots from MuJoCo models, FK/Jacobian backends (chain, MJX, Pallas),
+  null-space IK (eq. 6) and its parameterisations.
+* ``jaxhybrid.demos``: the demonstration type, its readers and the shipped data sets.
+* ``jaxhybrid.methods``: Algorithm 1 (``hybrid``), its cost, the optimisers and the method registry.
+* ``jaxhybrid.app``: ``HybridPolicy``, leave-one-out evaluation, sweeps, checkpoints, rendering.
+* ``jaxhybrid.paper``: the paper's application (COMAN, its teacher, the staged experiment, figures).
+* ``jaxhybrid.cli``: the ``jaxhybrid`` command.
+
+Everything a user needs is re-exported here (``import jaxhybrid as jh``).
 """
 
-from jaxhybrid.costs import CostParts
-from jaxhybrid import datasets, evaluate
-from jaxhybrid.demos import DemoSource, Demonstrations, load_csv, load_demos, load_npz, make_demonstrations, save_hdf5, save_npz
-from jaxhybrid.evaluate import leave_one_out
-from jaxhybrid.dmp import (
+from jaxhybrid.methods.costs import CostParts
+from jaxhybrid.demos import datasets
+from jaxhybrid.app import evaluate
+from jaxhybrid.demos.demonstrations import Demonstrations, make_demonstrations
+from jaxhybrid.demos.loading import DemoSource, load_csv, load_demos, load_npz, save_hdf5, save_npz
+from jaxhybrid.app.evaluate import leave_one_out
+from jaxhybrid.primitives.dmp import (
     AffineRollout,
     DMPParams,
     affine_rollout,
@@ -25,10 +35,10 @@ from jaxhybrid.dmp import (
 )
 from jaxhybrid.errors import (EmptyComponentWarning, GoalNotReachedWarning, InvalidInputError, JaxHybridError, ModelError,
                               UnknownNameError)
-from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, log_likelihood
-from jaxhybrid.gmr import GMRResult, condition  # the function gmr stays in jaxhybrid.gmr (same name as the module)
-from jaxhybrid.gradient import run_gradient
-from jaxhybrid.hybrid import (
+from jaxhybrid.primitives.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, log_likelihood
+from jaxhybrid.primitives.gmr import GMRResult, condition  # the function gmr stays in jaxhybrid.primitives.gmr (same name as the module)
+from jaxhybrid.methods.gradient import run_gradient
+from jaxhybrid.methods.hybrid import (
     HybridConfig,
     HybridModel,
     HybridParams,
@@ -41,18 +51,18 @@ from jaxhybrid.hybrid import (
     make_hybrid_params,
     make_problem,
 )
-from jaxhybrid.ik import IKParams, IKResult, damped_pinv, ik_increment, ik_pass, ik_pass_batch, make_ik_params, nullspace_projector
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
-from jaxhybrid.methods import AdaptResult, MethodContext, MethodSettings, get_method, register_method, registered_methods
-from jaxhybrid.pdmp import ProbDMP, fit_prob_dmp
-from jaxhybrid.policy import DataWarning, HybridPolicy, make_kinematics, make_nullspace
-from jaxhybrid import axis_cone  # noqa: E402,F401
-from jaxhybrid.axis_cone import AxisCone
-from jaxhybrid import variants  # noqa: E402,F401  (registers hybrid_residual, issue 9)
-from jaxhybrid.robot import Robot, load_robot, planar_arm
-from jaxhybrid.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
-from jaxhybrid.tracking import ReferenceTracking
-from jaxhybrid.sharding import batch_mesh, shard_batched
+from jaxhybrid.kinematics.ik import IKParams, IKResult, damped_pinv, ik_increment, ik_pass, ik_pass_batch, make_ik_params, nullspace_projector
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.methods.registry import AdaptResult, MethodContext, MethodSettings, get_method, register_method, registered_methods
+from jaxhybrid.primitives.pdmp import ProbDMP, fit_prob_dmp
+from jaxhybrid.app.policy import DataWarning, HybridPolicy, make_kinematics, make_nullspace
+from jaxhybrid.methods import axis_cone  # noqa: E402,F401
+from jaxhybrid.methods.axis_cone import AxisCone
+from jaxhybrid.methods import variants  # noqa: E402,F401  (registers hybrid_residual, issue 9)
+from jaxhybrid.kinematics.robot import Robot, load_robot, planar_arm
+from jaxhybrid.methods.search import SearchConfig, SearchParams, make_search_params, reward_weights, run_search
+from jaxhybrid.methods.tracking import ReferenceTracking
+from jaxhybrid.app.sharding import batch_mesh, shard_batched
 from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
 from jaxhybrid.paper.teacher import Teacher, coman_teacher
 

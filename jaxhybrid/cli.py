@@ -9,7 +9,7 @@
     jaxhybrid collect FOLDER [...]     one table (CSV + markdown) and a figure from a multirun/sweep folder
 
 Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
-:mod:`jaxhybrid.config`; a misspelt key gets the closest known one (``optimiser.c`` -> did you
+:mod:`jaxhybrid.app.config`; a misspelt key gets the closest known one (``optimiser.c`` -> did you
 mean optimizer.c?). ``quiet=true`` hides the progress bars and the console's INFO lines (the run
 log keeps them). Compiled functions are kept in JAX's persistent cache, by default
 ``~/.cache/jaxhybrid/jax`` (``compile_cache=<folder>`` or ``$JAXHYBRID_CACHE_DIR``;
@@ -43,7 +43,7 @@ COMMANDS = ("run", "evaluate", "random-goals", "sweep", "collect")
 #: Commands implemented in other modules: name -> (hydra config name or None, "module:function").
 #: A hydra command's function is ``body(cfg: dict, out_dir: str, progress) -> dict``; a plain one
 #: (config name None) is ``main(argv: list[str]) -> int`` and parses its own arguments.
-PLUGINS = {"sweep": ("sweep", "jaxhybrid.sweep:sweep_command"), "collect": (None, "jaxhybrid.collect:main")}
+PLUGINS = {"sweep": ("sweep", "jaxhybrid.cli:sweep_command"), "collect": (None, "jaxhybrid.app.collect:main")}
 
 
 def _resolve(path: str, root: str | None) -> str:
@@ -58,7 +58,7 @@ def _resolve(path: str, root: str | None) -> str:
 
 def make_robot(cfg: dict):
     """The robot of ``cfg["robot"]``: a preset name, or a model file (``path``) with ``ee``."""
-    from jaxhybrid.robot import load_robot
+    from jaxhybrid.kinematics.robot import load_robot
 
     rc = cfg["robot"]
     name, path = rc.get("name"), rc.get("path")
@@ -68,11 +68,11 @@ def make_robot(cfg: dict):
 
             return coman()
         if name == "sawyer":
-            from jaxhybrid.datasets import sawyer_robot
+            from jaxhybrid.demos.datasets import sawyer_robot
 
             return sawyer_robot()
         if name == "planar":
-            from jaxhybrid.robot import planar_arm
+            from jaxhybrid.kinematics.robot import planar_arm
 
             return planar_arm(3)
         raise InvalidInputError("robot.path", f"robot {name!r} is not built in (built in: coman, sawyer, planar); "
@@ -91,7 +91,7 @@ def make_demos(cfg: dict, robot):
     """The demonstrations of ``cfg["demos"]``: the task's teacher, or files through a DemoSource."""
     dc = cfg["demos"]
     if dc["kind"] == "teacher":
-        from jaxhybrid.demos import make_demonstrations
+        from jaxhybrid.demos.demonstrations import make_demonstrations
         from jaxhybrid.paper.teacher import coman_teacher
 
         if robot.name != "coman_right_arm":
@@ -110,7 +110,7 @@ def make_demos(cfg: dict, robot):
         return demos._replace(names=tuple(f"teacher{k}" for k in range(len(t))))
     if dc["kind"] != "files":
         raise InvalidInputError("demos.kind", f"must be 'teacher' or 'files', got {dc['kind']!r}")
-    from jaxhybrid.demos import DemoSource, load_demos
+    from jaxhybrid.demos.loading import DemoSource, load_demos
 
     path = dc.get("path")
     if path in (None, "", "???"):
@@ -130,11 +130,11 @@ def _tn(value):
 
 
 def make_policy(cfg: dict, robot, demos):
-    """Fit the :class:`~jaxhybrid.policy.HybridPolicy` with the configured settings."""
-    from jaxhybrid import hybrid
-    from jaxhybrid.gmm import EMConfig
-    from jaxhybrid.methods import MethodSettings
-    from jaxhybrid.policy import HybridPolicy
+    """Fit the :class:`~jaxhybrid.app.policy.HybridPolicy` with the configured settings."""
+    from jaxhybrid.methods import hybrid
+    from jaxhybrid.primitives.gmm import EMConfig
+    from jaxhybrid.methods.registry import MethodSettings
+    from jaxhybrid.app.policy import HybridPolicy
 
     c, opt, task = cfg["cost"], cfg["optimizer"], cfg["task"]
     orientation = bool(task.get("orientation", False))
@@ -161,12 +161,12 @@ def make_policy(cfg: dict, robot, demos):
 
 
 def _cone_setting(task: dict):
-    """The :class:`~jaxhybrid.axis_cone.AxisCone` of ``task.cone_*`` (None without ``task.cone_deg``)."""
+    """The :class:`~jaxhybrid.methods.axis_cone.AxisCone` of ``task.cone_*`` (None without ``task.cone_deg``)."""
     if task.get("cone_deg") is None:
         if task.get("cone_flag") is not None:
             raise InvalidInputError("task.cone_flag", "given, but task.cone_deg is null (set the cone's half-angle)")
         return None
-    from jaxhybrid.axis_cone import AxisCone
+    from jaxhybrid.methods.axis_cone import AxisCone
 
     if not task.get("orientation", False):
         raise InvalidInputError("task.cone_deg", "an axis-cone constraint needs a full-pose task (set task.orientation=true)")
@@ -187,9 +187,9 @@ def goal_quats(cfg: dict, num_goals: int):
         return None
     if not task.get("orientation", False):
         raise InvalidInputError("task.goal_quats", "given, but task.orientation is false (set task.orientation=true)")
-    from jaxhybrid.quaternion import check_quaternion
+    from jaxhybrid.primitives.quaternion import check_quaternion
 
-    from jaxhybrid.quaternion import check_order
+    from jaxhybrid.primitives.quaternion import check_order
 
     order = check_order("task.goal_quat_order", task.get("goal_quat_order"))
     q = check_quaternion("task.goal_quats", np.asarray(gq, float).reshape(-1, 4), order)
@@ -219,8 +219,8 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
 
     import jax
 
-    from jaxhybrid.evaluate import _atomic_text
-    from jaxhybrid.methods import get_method
+    from jaxhybrid.app.evaluate import _atomic_text
+    from jaxhybrid.methods.registry import get_method
     from jaxhybrid.paper.experiment import versions
 
     for m in cfg["methods"]:
@@ -272,7 +272,7 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
 def write_trajectories(out: Path, arrays: dict, methods) -> None:
     """``trajectories.npz`` (every method's executed joints and hand path per goal) and one CSV per
     method and goal (``trajectories/<method>_goal<g>.csv``: time, joints, hand x y z), atomically."""
-    from jaxhybrid.demo_files import atomic_write
+    from jaxhybrid._files import atomic_write
 
     with atomic_write(out / "trajectories.npz") as tmp:
         with open(tmp, "wb") as fh:
@@ -303,8 +303,8 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
     """``jaxhybrid evaluate``: leave-one-demo-out of ``evaluate.methods`` with ``evaluate.num_seeds`` seeds."""
     import time
 
-    from jaxhybrid import evaluate
-    from jaxhybrid.methods import get_method
+    from jaxhybrid.app import evaluate
+    from jaxhybrid.methods.registry import get_method
 
     for m in cfg["evaluate"]["methods"]:
         get_method(m)
@@ -316,7 +316,7 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
     policy = make_policy(cfg, robot, demos)
     progress(f"[fit] {robot.name}: {demos.joints.shape[0]} demos x {demos.joints.shape[1]} samples, "
              f"tau {policy.info['tau']:.2f} s")
-    from jaxhybrid import progress as progress_
+    from jaxhybrid.app import progress as progress_
 
     methods = tuple(cfg["evaluate"]["methods"])
     with progress_.bar(1 + len(methods), "leave-one-out (fit, then methods)", unit="stage") as bar:
@@ -344,7 +344,7 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
 def _register():
     from omegaconf import OmegaConf
 
-    from jaxhybrid import config
+    from jaxhybrid.app import config
 
     if not OmegaConf.has_resolver("uid"):
         OmegaConf.register_new_resolver("uid", lambda: uuid.uuid4().hex[:8])  # unique run folders
@@ -357,7 +357,7 @@ def _config_hash_resolver(*, _root_) -> str:
     """``${cfg_hash:}``: a hash of the job's whole configuration (hydra's own node and display settings left out)."""
     from omegaconf import OmegaConf
 
-    from jaxhybrid import checkpoint
+    from jaxhybrid.app import checkpoint
 
     data = {}
     for k in _root_:
@@ -396,7 +396,7 @@ def _interrupted(out_dir: str, t_start: float) -> None:
     """Ctrl-C: say where the run stopped and leave at once (the compiled call in flight is abandoned)."""
     import time
 
-    from jaxhybrid.demo_files import atomic_write
+    from jaxhybrid._files import atomic_write
 
     ck = Path(out_dir, "checkpoint.npz")
     where = f"the last complete checkpoint is {ck}" if ck.exists() else "no checkpoint was written yet"
@@ -452,7 +452,7 @@ def _app(config_name: str, body):
 
         from hydra.types import RunMode
 
-        from jaxhybrid import progress as progress_
+        from jaxhybrid.app import progress as progress_
 
         t_start = time.perf_counter()
         logging.getLogger("jax").setLevel(logging.WARNING)
@@ -548,7 +548,7 @@ def _refuse_foreign_checkpoint(config_name: str, overrides) -> None:
     from hydra import compose, initialize_config_module
     from omegaconf import OmegaConf
 
-    from jaxhybrid import checkpoint
+    from jaxhybrid.app import checkpoint
     from jaxhybrid.paper import experiment
 
     keep = [o for o in overrides if not o.startswith(("hydra.", "-"))]
@@ -565,7 +565,7 @@ def schema_keys() -> tuple[set, set]:
     import dataclasses
     import typing
 
-    from jaxhybrid import config
+    from jaxhybrid.app import config
 
     keys, open_ = set(), set()
 
@@ -630,10 +630,10 @@ def main(argv=None) -> None:
     command, rest = argv[0], argv[1:]
     os.environ.setdefault("MPLBACKEND", "Agg")
     _register()
-    from jaxhybrid.paper import experiment
+    from jaxhybrid.paper import random_goals
 
     bodies = {"run": ("run", run_command), "evaluate": ("evaluate", evaluate_command),
-              "random-goals": ("random_goals", lambda cfg, out, progress: experiment.run_random_goals(
+              "random-goals": ("random_goals", lambda cfg, out, progress: random_goals.run_random_goals(
                   {k: cfg[k] for k in ("robot", "task", "optimizer", "gradient", "cmaes", "nullspace", "cost", "ik",
                                        "seed", "figures")}, out, num_goals=int(cfg["num_goals"]),
                   seed=int(cfg["goal_seed"]), progress=progress))}
@@ -678,3 +678,32 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def sweep_references(cfg: dict, robot, policy, goals: list) -> tuple[np.ndarray, str]:
+    """(G, N, D) joint reference per goal: the teacher's ground truth for the COMAN teacher, else the
+    mean demonstrated joint trajectory."""
+    n, d = policy.model.q_demo_mean.shape
+    if cfg["demos"]["kind"] == "teacher":
+        from jaxhybrid.paper.teacher import coman_teacher
+
+        task = cfg["task"]
+        teacher = coman_teacher(robot, task["name"], duration=float(task["tau"] or 7.0), num_steps=int(task["num_steps"]))
+        refs = np.stack([np.asarray(teacher.demonstrate(np.asarray(g))[2], float) for g in goals])
+        if refs.shape[1:] == (n, d):
+            return refs, "teacher"
+    return np.broadcast_to(np.asarray(policy.model.q_demo_mean, float), (len(goals), n, d)), "demo_mean"
+
+
+def sweep_command(cfg: dict, out_dir: str, progress=log.info) -> dict:
+    """``jaxhybrid sweep``: :func:`jaxhybrid.app.sweep.sweep_job` on the robot, demos and policy the
+    config names, each goal scored against the teacher (COMAN) or the mean demonstration."""
+    from jaxhybrid.app import sweep
+
+    def build(cfg, goals):
+        robot = make_robot(cfg)
+        demos = make_demos(cfg, robot)
+        policy = make_policy(cfg, robot, demos)
+        return (robot, demos, policy, *sweep_references(cfg, robot, policy, goals))
+
+    return sweep.sweep_job(cfg, out_dir, build, progress)

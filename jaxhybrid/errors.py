@@ -56,7 +56,7 @@ class DataWarning(JaxHybridWarning):
 
 
 class EmptyComponentWarning(ConvergenceWarning, ModelWarning):
-    """EM left GMM components with weight ~0 (:attr:`jaxhybrid.gmm.EMInfo.num_empty` > 0): the
+    """EM left GMM components with weight ~0 (:attr:`jaxhybrid.primitives.gmm.EMInfo.num_empty` > 0): the
     fitted mixture has fewer effective states than asked for. Both a convergence and a model warning."""
 
 

@@ -12,10 +12,11 @@ import pytest
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
-from jaxhybrid import axis_cone, hybrid
+from jaxhybrid.methods import axis_cone
+from jaxhybrid.methods import hybrid
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.methods import MethodSettings
-from jaxhybrid.quaternion import from_xyzw, quat_to_matrix, to_xyzw
+from jaxhybrid.methods.registry import MethodSettings
+from jaxhybrid.primitives.quaternion import from_xyzw, quat_to_matrix, to_xyzw
 
 
 def _random_quats(n, seed):
@@ -85,7 +86,7 @@ def test_bad_settings_name_the_field(kw, field):
 @pytest.fixture(scope="module")
 def sawyer():
     import jaxhybrid as jh
-    from jaxhybrid.datasets import sawyer_file
+    from jaxhybrid.demos.datasets import sawyer_file
 
     robot = jh.load_robot(sawyer_file("sawyer_kinematic.urdf"), ee="right_hand")
     src = jh.DemoSource(path=str(sawyer_file()), group="participants",
@@ -108,7 +109,7 @@ def _hand_z_angle_deg(quats, direction):
 
 
 def test_policy_path_and_execution_keep_the_flagged_cone(sawyer, tmp_path):
-    from jaxhybrid.orientation_scores import reference_from_first_samples
+    from jaxhybrid.methods.scores import reference_from_first_samples
 
     robot, demos, pol, plain = sawyer
     cm = pol.model.cone
@@ -138,7 +139,7 @@ def test_policy_path_and_execution_keep_the_flagged_cone(sawyer, tmp_path):
 
 
 def test_leave_one_out_folds_learn_their_own_constraint(sawyer):
-    from jaxhybrid import evaluate
+    from jaxhybrid.app import evaluate
 
     robot, demos, pol, _ = sawyer
     models, _ = evaluate.fit_folds(pol, demos)

@@ -43,7 +43,7 @@ def _refused(args, capsys) -> tuple[int, str, str]:
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("user")
     robot = jh.planar_arm(3)
-    (d / "arm.xml").write_text(jh.robot.planar_xml(3))
+    (d / "arm.xml").write_text(jh.kinematics.robot.planar_xml(3))
     demos = _planar_demos(robot, num=3)
     jh.save_npz(demos, d / "demos.npz")
     return d, demos
@@ -160,7 +160,8 @@ def test_sweep_job_folder_is_a_hash_of_the_job_config():
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from jaxhybrid import checkpoint, cli
+    from jaxhybrid import cli
+    from jaxhybrid.app import checkpoint
 
     cli._register()
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from jaxhybrid import collect
+from jaxhybrid.app import collect
 
 
 def _job(root: Path, name: str, overrides: list[str], metrics=None, error=None, traceback=None, num=None):

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid import costs
+from jaxhybrid.methods import costs
 
 
 def _spd(rng, n, d):

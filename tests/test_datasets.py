@@ -1,4 +1,4 @@
-"""Tests of jaxhybrid.datasets: the Sawyer pouring set shipped inside the package.
+"""Tests of jaxhybrid.demos.datasets: the Sawyer pouring set shipped inside the package.
 
 References are independent of the loader: the file is read with h5py here, resampled with
 np.interp, and the FK is checked against the robot's own recorded end-effector positions.
@@ -12,8 +12,8 @@ import h5py
 import numpy as np
 import pytest
 
-from jaxhybrid import datasets
-from jaxhybrid.demos import DemoSource, fk_positions, load_demos
+from jaxhybrid.demos import datasets
+from jaxhybrid.demos.loading import DemoSource, fk_positions, load_demos
 
 PARTICIPANTS = tuple(f"p{p}_d{k}" for p in range(1, 6) for k in range(3))
 _ROOT = Path(__file__).resolve().parents[1]
@@ -169,7 +169,7 @@ def test_upright_cone_of_the_participants(demos):
     chordal mean of the first samples."""
     import jax.numpy as jnp
 
-    from jaxhybrid import orientation_scores as osc
+    from jaxhybrid.methods import scores as osc
 
     ref = np.asarray(osc.reference_from_first_samples(jnp.asarray(demos.quats)))
     np.testing.assert_allclose(ref, [0.0072, -0.7329, -0.0026, -0.6803], atol=2e-4)

@@ -7,20 +7,11 @@ import h5py
 import numpy as np
 import pytest
 
-from jaxhybrid.demo_files import parse_key, resolve_path
-from jaxhybrid.demos import (
-    Demonstrations,
-    DemoSource,
-    fk_positions,
-    load_csv,
-    load_demos,
-    make_demonstrations,
-    save_csv,
-    save_hdf5,
-    save_npz,
-)
+from jaxhybrid.demos.readers import parse_key, resolve_path
+from jaxhybrid.demos.demonstrations import Demonstrations, make_demonstrations
+from jaxhybrid.demos.loading import DemoSource, fk_positions, load_csv, load_demos, save_csv, save_hdf5, save_npz
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.robot import planar_arm
+from jaxhybrid.kinematics.robot import planar_arm
 
 
 def _demos(m=3, n=12, d=3, seed=0):
@@ -121,7 +112,7 @@ def test_robosuite_layout_is_the_generic_loader_with_a_mapping(tmp_path):
 
 
 def test_shared_robosuite_file_reads_with_the_mapping(shared_data):
-    from jaxhybrid.robot import load_robot
+    from jaxhybrid.kinematics.robot import load_robot
 
     robot = load_robot(shared_data / "menagerie-panda-kinematic" / "panda_nohand_kinematic.xml", ee="attachment_site")
     path = shared_data / "robosuite-panda-teleop" / "lift.hdf5"
@@ -267,7 +258,7 @@ def test_errors_name_the_file_and_the_field(tmp_path):
     err = _error(load_demos, DemoSource(path="robosuite/lift.hdf5", data_root=str(tmp_path / "shared")))
     assert err.field == "path" and "data_root" in str(err) and str(tmp_path / "shared") in str(err) and "lift.hdf5" in str(err)
     # the Sawyer file read without its group: the hint says to set group
-    from jaxhybrid.datasets import SAWYER_HDF5
+    from jaxhybrid.demos.datasets import SAWYER_HDF5
 
     err = _error(load_demos, DemoSource(path=SAWYER_HDF5))
     assert err.field == "keys.time" and "set group" in str(err) and "sawyer_pouring.hdf5" in str(err)

@@ -1,4 +1,4 @@
-"""Tests of jaxhybrid.demos: resampling, file round trips, input errors, and load_demos's time base
+"""Tests of jaxhybrid.demos.demonstrations: resampling, file round trips, input errors, and load_demos's time base
 (time normalisation checked against NumPy interpolation on the demos' own time stamps)."""
 
 import warnings
@@ -6,18 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
-from jaxhybrid.demos import (
-    Demonstrations,
-    DemoSource,
-    load_csv,
-    load_demos,
-    load_npz,
-    make_demonstrations,
-    resample,
-    save_csv,
-    save_hdf5,
-    save_npz,
-)
+from jaxhybrid.demos.demonstrations import Demonstrations, make_demonstrations, resample
+from jaxhybrid.demos.loading import DemoSource, load_csv, load_demos, load_npz, save_csv, save_hdf5, save_npz
 from jaxhybrid.errors import InvalidInputError
 
 
@@ -241,13 +231,13 @@ def test_joint_only_file_defaults_to_fk_and_says_so(tmp_path, caplog):
     import logging
 
     import jaxhybrid as jh
-    from jaxhybrid.demos import DemoSource, load_demos
+    from jaxhybrid.demos.loading import DemoSource, load_demos
 
     robot = jh.planar_arm(3)
     t = np.linspace(0.0, 1.0, 30)
     q = np.stack([robot.q_start + np.outer(np.sin(t), [0.2, -0.1, 0.1 * k]) for k in range(3)])
     np.savez(tmp_path / "joints.npz", joints=q, time=np.broadcast_to(t, (3, 30)))
-    with caplog.at_level(logging.WARNING, logger="jaxhybrid.demos"):
+    with caplog.at_level(logging.WARNING, logger="jaxhybrid.demos.demonstrations"):
         demos = load_demos(DemoSource(path=str(tmp_path / "joints.npz"), num_steps=30), robot)
     assert "using cartesian=fk" in caplog.text
     want = np.stack([[robot.reference_fk_and_jacobian(qi)[0] for qi in demo] for demo in demos.joints])

@@ -6,13 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from jaxhybrid.demos import (
-    DemoSource,
-    continuous_signs,
-    load_demos,
-    make_demonstrations,
-    resample_quats,
-)
+from jaxhybrid.demos.demonstrations import continuous_signs, make_demonstrations, resample_quats
+from jaxhybrid.demos.loading import DemoSource, load_demos
 from jaxhybrid.errors import InvalidInputError
 
 
@@ -68,7 +63,7 @@ def test_make_demonstrations_slerps_and_stores_wxyz():
 def test_resample_quats_and_continuous_signs_match_references():
     import jax.numpy as jnp
 
-    from jaxhybrid.quaternion import make_continuous
+    from jaxhybrid.primitives.quaternion import make_continuous
 
     t, _, _, rot = _demo(25, 7)
     signs = np.where(np.random.default_rng(1).random(25) < 0.4, -1.0, 1.0)[:, None]
@@ -197,10 +192,10 @@ def test_file_errors_name_the_setting_and_the_demo(tmp_path):
 
 
 def test_coman_teacher_demos_carry_the_hand_orientation():
-    from jaxhybrid.demos import make_demonstrations as make
+    from jaxhybrid.demos.demonstrations import make_demonstrations as make
     from jaxhybrid.paper.coman import coman
     from jaxhybrid.paper.teacher import coman_teacher, teacher_demos
-    from jaxhybrid.pose_kinematics import reference_pose_and_jacobian
+    from jaxhybrid.kinematics.pose import reference_pose_and_jacobian
 
     robot = coman()
     teacher = coman_teacher(robot, "handshake", num_steps=60)
@@ -222,7 +217,7 @@ def test_coman_teacher_demos_carry_the_hand_orientation():
 
 
 def test_npz_round_trip_keeps_orientations_and_flags(tmp_path):
-    from jaxhybrid.demos import load_npz, save_npz
+    from jaxhybrid.demos.loading import load_npz, save_npz
 
     demos, flags = _set()
     d = make_demonstrations([x[0] for x in demos], [x[1] for x in demos], [x[2] for x in demos], 30,

@@ -1,11 +1,11 @@
-"""Tests of jaxhybrid.dmp against a plain NumPy loop of the Euler scheme."""
+"""Tests of jaxhybrid.primitives.dmp against a plain NumPy loop of the Euler scheme."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid.dmp import (
+from jaxhybrid.primitives.dmp import (
     affine_rollout, affine_trajectory, apply_affine, extract_forcing, make_dmp_params, phase, rollout,
 )
 from jaxhybrid.errors import InvalidInputError

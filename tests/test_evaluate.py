@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import jaxhybrid as jh
-from jaxhybrid import evaluate, hybrid
+from jaxhybrid.app import evaluate
+from jaxhybrid.methods import hybrid
 from jaxhybrid.errors import InvalidInputError, UnknownNameError
 from tests.test_policy import _planar_demos
 

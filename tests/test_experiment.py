@@ -25,7 +25,7 @@ FAST = {**TINY, "gradient": {"enabled": False}, "cmaes": {"enabled": False}}
 def test_tiny_experiment_writes_figures_and_metrics(tmp_path, monkeypatch):
     import jax
 
-    from jaxhybrid import hybrid
+    from jaxhybrid.methods import hybrid
     from jaxhybrid.paper import experiment
 
     lines = []
@@ -132,8 +132,10 @@ def test_random_goals_default_methods_and_keys():
     import jax
     import jax.numpy as jnp
 
-    from jaxhybrid import hybrid, methods, variants
-    from jaxhybrid.costs import CostParts
+    from jaxhybrid.methods import hybrid
+    from jaxhybrid.methods import registry as methods
+    from jaxhybrid.methods import variants
+    from jaxhybrid.methods.costs import CostParts
     from jaxhybrid.paper import random_goals as rg
 
     assert rg.METHODS == ("theta0", "joint_prior", "joint_dmp0", "hybrid", "hybrid_residual")
@@ -174,11 +176,13 @@ def test_random_goals_scores_methods_against_the_teacher(tmp_path, monkeypatch):
     second run on the folder loads every method from the checkpoint without compiling."""
     import jax
 
-    from jaxhybrid import hybrid, progress as progress_
+    from jaxhybrid.methods import hybrid
+    from jaxhybrid.app import progress as progress_
     from jaxhybrid.paper import experiment
+    from jaxhybrid.paper import random_goals as rg
 
     lines = []
-    res = experiment.run_random_goals(RANDOM_TINY, tmp_path, num_goals=3, seed=1, progress=lines.append, goal_batch=2,
+    res = rg.run_random_goals(RANDOM_TINY, tmp_path, num_goals=3, seed=1, progress=lines.append, goal_batch=2,
                                       methods=RANDOM_METHODS)
     saved = json.loads((tmp_path / "random_goals.json").read_text())
     assert saved["methods"] == list(RANDOM_METHODS) and len(saved["goals"]) == 3
@@ -222,7 +226,7 @@ def test_random_goals_scores_methods_against_the_teacher(tmp_path, monkeypatch):
 
     monkeypatch.setattr(progress_, "compile_call", no_compile)
     lines.clear()
-    again = experiment.run_random_goals(RANDOM_TINY, tmp_path, num_goals=3, seed=1, progress=lines.append, goal_batch=2,
+    again = rg.run_random_goals(RANDOM_TINY, tmp_path, num_goals=3, seed=1, progress=lines.append, goal_batch=2,
                                         methods=RANDOM_METHODS)
     assert sum("[resume]" in s for s in lines) == len(RANDOM_METHODS)
     assert again["goals"] == saved["goals"]

@@ -4,10 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid import ik
-from jaxhybrid.export_cache import compile_exported
-from jaxhybrid.nullspace import ConstantVelocity
-from jaxhybrid.robot import planar_arm
+from jaxhybrid.kinematics import ik
+from jaxhybrid.app.export_cache import compile_exported
+from jaxhybrid.kinematics.nullspace import ConstantVelocity
+from jaxhybrid.kinematics.robot import planar_arm
 
 
 def _setup():

@@ -1,4 +1,4 @@
-"""Tests of jaxhybrid.gmm against scikit-learn and SciPy."""
+"""Tests of jaxhybrid.primitives.gmm against scikit-learn and SciPy."""
 
 import warnings
 
@@ -10,7 +10,7 @@ from scipy.stats import multivariate_normal
 from sklearn.mixture import GaussianMixture
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.gmm import (
+from jaxhybrid.primitives.gmm import (
     GMM, EMConfig, component_log_densities, em_step, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp,
     log_likelihood,
 )

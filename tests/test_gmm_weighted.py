@@ -6,10 +6,11 @@ import jax
 import jax.numpy as jnp
 
 import jaxhybrid as jh
-from jaxhybrid import hybrid, pdmp
-from jaxhybrid.dmp import make_dmp_params
+from jaxhybrid.methods import hybrid
+from jaxhybrid.primitives import pdmp
+from jaxhybrid.primitives.dmp import make_dmp_params
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.gmm import GMM, EMConfig, em_step, fit_gmm, init_kbins, moments_from_responsibilities
+from jaxhybrid.primitives.gmm import GMM, EMConfig, em_step, fit_gmm, init_kbins, moments_from_responsibilities
 
 TOL32 = 5e-4  # relative to each array's largest entry
 fit_jit = jax.jit(fit_gmm, static_argnames="config")

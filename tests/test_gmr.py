@@ -1,12 +1,12 @@
-"""Tests of jaxhybrid.gmr against a plain NumPy loop of paper eq. 3-5."""
+"""Tests of jaxhybrid.primitives.gmr against a plain NumPy loop of paper eq. 3-5."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.stats import multivariate_normal
 
-from jaxhybrid.gmm import GMM
-from jaxhybrid.gmr import condition, gmr
+from jaxhybrid.primitives.gmm import GMM
+from jaxhybrid.primitives.gmr import condition, gmr
 
 
 def _random_gmm(seed, k=3, d=4):

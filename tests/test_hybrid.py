@@ -6,11 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import costs, hybrid, nullspace
-from jaxhybrid.demos import make_demonstrations
+from jaxhybrid.methods import costs
+from jaxhybrid.methods import hybrid
+from jaxhybrid.kinematics import nullspace
+from jaxhybrid.demos.demonstrations import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.methods.search import SearchConfig, make_search_params, run_search
 from jaxhybrid.paper.teacher import coman_teacher
 
 NUM_STEPS = 200

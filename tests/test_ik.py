@@ -5,10 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import ik
+from jaxhybrid.kinematics import ik
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
-from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.kinematics.robot import load_robot, planar_arm
 from jaxhybrid.paper.coman import COMAN_GOALS, coman
 
 
@@ -221,7 +221,7 @@ SIX_DOF_XML = """
 def test_singular_postures_give_finite_steps_equal_to_lstsq_where_undamped(which):
     """Stretched, folded and at-the-limit postures (exactly singular ones included): every step is
     finite, and where no damping acts it is NumPy's minimum-norm least-squares step."""
-    from jaxhybrid.robot import load_robot
+    from jaxhybrid.kinematics.robot import load_robot
 
     if which == "planar":
         robot = planar_arm(3)

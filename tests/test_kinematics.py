@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.kinematics.robot import load_robot, planar_arm
 from jaxhybrid.paper.coman import coman
 
 # Offsets, quaternions, a slide, a joint anchor, a ref (qpos0 != 0), a held joint and a body ee.
@@ -147,7 +147,7 @@ def test_vmap_equals_loop():
 
 
 def test_polynomial_sincos_matches_numpy():
-    from jaxhybrid.kinematics import sincos
+    from jaxhybrid.kinematics.chain import sincos
 
     x = np.linspace(-20.0, 20.0, 20001)
     with jax.enable_x64(True):
@@ -176,8 +176,8 @@ def _num_eqns(jaxpr) -> int:
 def test_traced_program_does_not_grow_with_the_number_of_joints():
     """The chain walk is a scan over joints: a 3-link and a 12-link arm trace to the same program size,
     for FK + Jacobian and for the batched IK pass (the scalar-list form grew ~linearly with D)."""
-    from jaxhybrid import ik
-    from jaxhybrid.nullspace import ConstantVelocity
+    from jaxhybrid.kinematics import ik
+    from jaxhybrid.kinematics.nullspace import ConstantVelocity
 
     sizes = {}
     for d in (3, 12):
@@ -193,7 +193,7 @@ def test_traced_program_does_not_grow_with_the_number_of_joints():
 
 
 def kin_fk(kin, q):
-    from jaxhybrid.kinematics import fk_jacobian
+    from jaxhybrid.kinematics.chain import fk_jacobian
 
     return fk_jacobian(kin, q)
 
@@ -201,7 +201,7 @@ def kin_fk(kin, q):
 def test_robots_of_one_joint_layout_share_one_compiled_program():
     """The chain's constants are jit arguments: another robot with the same joint types (other link
     lengths, other limits) runs the compiled program, with its own numbers."""
-    from jaxhybrid.robot import planar_xml
+    from jaxhybrid.kinematics.robot import planar_xml
 
     a, b = planar_arm(4).chain(), load_robot(planar_xml(4, link_length=0.5), ee="ee").chain()
     f = jax.jit(lambda kin, q: kin.fk_and_jacobian(q))

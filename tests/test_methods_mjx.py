@@ -8,7 +8,7 @@ import pytest
 
 
 import jaxhybrid as jh
-from jaxhybrid import hybrid
+from jaxhybrid.methods import hybrid
 from tests.test_policy import _planar_demos
 
 

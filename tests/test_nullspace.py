@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
 
 
 def test_constant_velocity():

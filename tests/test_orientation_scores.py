@@ -1,4 +1,4 @@
-"""Tests of jaxhybrid.orientation_scores against SciPy ``Rotation`` and NumPy references."""
+"""Tests of jaxhybrid.methods.scores against SciPy ``Rotation`` and NumPy references."""
 
 import jax
 import jax.numpy as jnp
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxhybrid import orientation_scores as osc
+from jaxhybrid.methods import scores as osc
 from jaxhybrid.errors import InvalidInputError
 
 

@@ -1,6 +1,6 @@
 """The Pallas single-kernel IK pass (interpret mode on CPU) against the chain backend's ik_pass_batch.
 
-Every comparison is against the independent XLA chain path (``jaxhybrid.ik.ik_pass_batch`` with a
+Every comparison is against the independent XLA chain path (``jaxhybrid.kinematics.ik.ik_pass_batch`` with a
 ``ChainKinematics``): final joints to 1e-4 rad, final hand position to 1e-5 m, float32. Paths are
 short (40 steps) to keep the interpret-mode compiles cheap; the GPU command
 (experiments/benchmarks/bench_gpu.py) repeats the check at 700 steps on the device.
@@ -13,12 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import ik
+from jaxhybrid.kinematics import ik
 from jaxhybrid.errors import InvalidInputError, JaxHybridError
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
-from jaxhybrid.pallas_ik import PallasKinematics, ik_pass_batch_pallas, make_kinematics, pallas_from_robot
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.kinematics.pallas import PallasKinematics, ik_pass_batch_pallas, make_kinematics, pallas_from_robot
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.kinematics.robot import load_robot, planar_arm
 
 TOL_Q, TOL_X = 1e-4, 1e-5
 N = 40
@@ -189,7 +189,7 @@ def test_no_gpu_compiled_mode_refused_interpret_auto_warns():
     q0, path, thetas, nspace, phase, dt, params = _args(robot, ConstantVelocity(10))
     with pytest.raises(JaxHybridError, match="^interpret:.*GPU"):
         ik_pass_batch_pallas(pallas_from_robot(robot, interpret=False), q0, path, thetas, nspace, phase, dt, params)
-    import jaxhybrid.pallas_ik as mod
+    import jaxhybrid.kinematics.pallas as mod
 
     mod._warned_interpret = False
     with warnings.catch_warnings(record=True) as caught:

@@ -5,10 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import hybrid, nullspace
-from jaxhybrid.demos import make_demonstrations
-from jaxhybrid.robot import load_robot
-from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.methods import hybrid
+from jaxhybrid.kinematics import nullspace
+from jaxhybrid.demos.demonstrations import make_demonstrations
+from jaxhybrid.kinematics.robot import load_robot
+from jaxhybrid.methods.search import SearchConfig, make_search_params, run_search
 
 
 def test_hybrid_pipeline_on_robosuite_panda_demos(shared_data):

@@ -1,12 +1,12 @@
-"""Tests of jaxhybrid.pdmp on synthetic demos and on the pbdlib 2-D letters."""
+"""Tests of jaxhybrid.primitives.pdmp on synthetic demos and on the pbdlib 2-D letters."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid.dmp import extract_forcing, make_dmp_params, phase, rollout
-from jaxhybrid.gmm import EMConfig
-from jaxhybrid.pdmp import acceleration_moments, fit_prob_dmp, forcing_dataset, mean_rollout
+from jaxhybrid.primitives.dmp import extract_forcing, make_dmp_params, phase, rollout
+from jaxhybrid.primitives.gmm import EMConfig
+from jaxhybrid.primitives.pdmp import acceleration_moments, fit_prob_dmp, forcing_dataset, mean_rollout
 
 fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
 

@@ -6,7 +6,7 @@ import pytest
 
 import jaxhybrid as jh
 from jaxhybrid.errors import InvalidInputError, JaxHybridError, UnknownNameError
-from jaxhybrid.policy import DataWarning, HybridPolicy
+from jaxhybrid.app.policy import DataWarning, HybridPolicy
 
 SETTINGS = jh.MethodSettings(num_updates=4, num_rollouts=6)
 
@@ -92,7 +92,7 @@ def test_joint_prior_tracks_its_reference_in_the_null_space(planar):
     goal = demos.cartesian[:, -1].mean(0)
     prior = policy.adapt(goal, method="joint_prior")
     base = policy.adapt(goal, method="theta0")
-    ref = np.asarray(jh.methods.joint_reference(policy.model, policy.problem(goal), "pdmp"))
+    ref = np.asarray(jh.methods.registry.joint_reference(policy.model, policy.problem(goal), "pdmp"))
     # tracking the reference brings the executed joints closer to it than plain IK
     assert np.sqrt(np.mean((prior.q - ref) ** 2)) < np.sqrt(np.mean((base.q - ref) ** 2))
 
@@ -170,7 +170,7 @@ def test_registry_takes_a_new_method(planar):
         b = policy.adapt(goal, method="theta0")
         np.testing.assert_array_equal(a.q, b.q)
     finally:
-        jh.methods._REGISTRY.pop("double_theta0_for_test")
+        jh.methods.registry._REGISTRY.pop("double_theta0_for_test")
 
 
 def test_builders_keep_float64_under_x64():
@@ -207,14 +207,14 @@ def test_numeric_settings_are_traced_not_compiled_in(planar):
     key = jax.random.key(0)
     runs = [policy.adapt(goal, key, settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
             for c, s in ((3.0, 1e-4), (30.0, 1e-2))]
-    key_settings = jh.methods.program_settings(SETTINGS)
+    key_settings = jh.methods.registry.program_settings(SETTINGS)
     hybrid_programs = [fn for (method, settings, batched), fn in policy._compiled.items()
                        if method == "hybrid" and settings == key_settings and not batched]
     assert len(hybrid_programs) == 1 and hybrid_programs[0]._cache_size() == 1
     assert not np.allclose(runs[0].theta, runs[1].theta)
     # the same run with the context closed over (constants compiled in) gives the same numbers
     ctx = policy.context(dataclasses.replace(SETTINGS, c=30.0, sigma_eps=1e-2))
-    closed = jax.jit(lambda m, p, k: jh.methods.get_method("hybrid")(ctx, m, p, k))(policy.model, policy.problem(goal), key)
+    closed = jax.jit(lambda m, p, k: jh.methods.registry.get_method("hybrid")(ctx, m, p, k))(policy.model, policy.problem(goal), key)
     np.testing.assert_allclose(closed.theta, runs[1].theta, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(closed.q, runs[1].q, rtol=1e-5, atol=1e-6)
 
@@ -249,7 +249,7 @@ def test_load_refuses_damaged_arrays_and_a_changed_robot(planar, tmp_path):
     with pytest.raises(InvalidInputError, match="not symmetric positive definite"):
         HybridPolicy.load(tmp_path / "neg.npz")
     assert HybridPolicy.load(path, robot=robot).num_dofs == 3  # the same robot is fine
-    longer = jh.load_robot(jh.robot.planar_xml(3, link_length=0.5), ee="ee")
+    longer = jh.load_robot(jh.kinematics.robot.planar_xml(3, link_length=0.5), ee="ee")
     with pytest.raises(InvalidInputError, match="changed: link offsets"):
         HybridPolicy.load(path, robot=longer)
 

@@ -1,4 +1,4 @@
-"""Pose kinematics against MuJoCo C; the 6-D null-space IK against NumPy and against jaxhybrid.ik."""
+"""Pose kinematics against MuJoCo C; the 6-D null-space IK against NumPy and against jaxhybrid.kinematics.ik."""
 
 import warnings
 
@@ -7,14 +7,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import ik, pose_ik
-from jaxhybrid import quaternion as qt
-from jaxhybrid.datasets import SAWYER_EE, sawyer_file, sawyer_robot
+from jaxhybrid.kinematics import ik
+from jaxhybrid.kinematics import pose_ik
+from jaxhybrid.primitives import quaternion as qt
+from jaxhybrid.demos.datasets import SAWYER_EE, sawyer_file, sawyer_robot
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.pose_kinematics import pose_kinematics, reference_pose_and_jacobian
-from jaxhybrid.robot import load_robot, planar_arm
+from jaxhybrid.kinematics.pose import pose_kinematics, reference_pose_and_jacobian
+from jaxhybrid.kinematics.robot import load_robot, planar_arm
 
 
 @pytest.fixture
@@ -84,7 +85,7 @@ def _coman_problem(num_steps=120):
 
 
 def test_orientation_weight_zero_equals_position_only_ik_pass(x64):
-    """The 6-D pass at w = 0 is jaxhybrid.ik.ik_pass (the 3-row fast path): the two cannot drift apart."""
+    """The 6-D pass at w = 0 is jaxhybrid.kinematics.ik.ik_pass (the 3-row fast path): the two cannot drift apart."""
     robot, kin, pkin, q0, path, quats, phase, dt = _coman_problem()
     ns = ConstantVelocity(robot.num_dofs)
     theta = jnp.asarray(np.random.default_rng(0).normal(scale=0.1, size=robot.num_dofs))

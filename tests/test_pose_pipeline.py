@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxhybrid import evaluate, hybrid
+from jaxhybrid.app import evaluate
+from jaxhybrid.methods import hybrid
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.methods import MethodSettings
+from jaxhybrid.methods.registry import MethodSettings
 from jaxhybrid.paper.coman import coman
 from jaxhybrid.paper.teacher import coman_teacher, teacher_demos
-from jaxhybrid.policy import HybridPolicy
-from jaxhybrid.quaternion import quat_angle, quat_exp, quat_multiply, quat_to_matrix
+from jaxhybrid.app.policy import HybridPolicy
+from jaxhybrid.primitives.quaternion import quat_angle, quat_exp, quat_multiply, quat_to_matrix
 
 SETTINGS = MethodSettings(num_updates=3, num_rollouts=4)
 GOAL = np.array([0.30, -0.22, 0.18])

@@ -5,10 +5,11 @@ import warnings
 import numpy as np
 import pytest
 
-from jaxhybrid.demos import fk_orientations, make_demonstrations
-from jaxhybrid.policy import HybridPolicy
-from jaxhybrid.pose_ik import NoNullSpaceWarning
-from jaxhybrid.robot import planar_arm
+from jaxhybrid.demos.demonstrations import make_demonstrations
+from jaxhybrid.demos.loading import fk_orientations
+from jaxhybrid.app.policy import HybridPolicy
+from jaxhybrid.kinematics.pose_ik import NoNullSpaceWarning
+from jaxhybrid.kinematics.robot import planar_arm
 
 
 def test_six_dof_full_pose_policy_warns_that_no_null_space_is_left():

@@ -1,4 +1,4 @@
-"""Progress bars, "compiling ..." stages in the log, and a prompt KeyboardInterrupt (jaxhybrid.progress)."""
+"""Progress bars, "compiling ..." stages in the log, and a prompt KeyboardInterrupt (jaxhybrid.app.progress)."""
 
 import io
 import logging
@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import progress
+from jaxhybrid.app import progress
 
 
 @pytest.fixture(autouse=True)
@@ -65,7 +65,7 @@ def test_keyboard_interrupt_reaches_the_caller_while_the_worker_is_busy():
 
 
 def test_stages_are_logged_with_their_duration(caplog):
-    with caplog.at_level(logging.INFO, logger="jaxhybrid.progress"):
+    with caplog.at_level(logging.INFO, logger="jaxhybrid.app.progress"):
         progress.call(lambda: jnp.ones(3), label="compiling toy")
     text = caplog.text
     assert "compiling toy ..." in text and "compiling toy: done (" in text

@@ -1,4 +1,4 @@
-"""Probabilistic pose DMP (jaxhybrid.qdmp): reproduction, new goals, q vs -q, unit norm, joint GMM, covariance."""
+"""Probabilistic pose DMP (jaxhybrid.primitives.qdmp): reproduction, new goals, q vs -q, unit norm, joint GMM, covariance."""
 
 import jax
 import jax.numpy as jnp
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxhybrid import qdmp
-from jaxhybrid import quaternion as qt
-from jaxhybrid.dmp import extract_forcing, make_dmp_params, rollout
+from jaxhybrid.primitives import qdmp
+from jaxhybrid.primitives import quaternion as qt
+from jaxhybrid.primitives.dmp import extract_forcing, make_dmp_params, rollout
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.pdmp import fit_prob_dmp
+from jaxhybrid.primitives.pdmp import fit_prob_dmp
 
 NUM_STEPS = 120
 TAU = 2.0

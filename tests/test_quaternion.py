@@ -1,4 +1,4 @@
-"""jaxhybrid.quaternion against SciPy's Rotation and MuJoCo C's mju_* functions (float64)."""
+"""jaxhybrid.primitives.quaternion against SciPy's Rotation and MuJoCo C's mju_* functions (float64)."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxhybrid import quaternion as qt
+from jaxhybrid.primitives import quaternion as qt
 from jaxhybrid.errors import InvalidInputError
 
 

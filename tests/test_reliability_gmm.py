@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid.dmp import make_dmp_params
+from jaxhybrid.primitives.dmp import make_dmp_params
 from jaxhybrid.errors import ConvergenceWarning, InvalidInputError
-from jaxhybrid.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, warn_if_degenerate
+from jaxhybrid.primitives.gmm import GMM, EMConfig, EMInfo, fit_gmm, fit_gmm_checked, init_kbins, init_kmeans_pp, warn_if_degenerate
 
 fit_jit = jax.jit(fit_gmm, static_argnames="config")
 

@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 import jaxhybrid as jh
-from jaxhybrid import hybrid, ik
-from jaxhybrid.demos import find_duplicate_demos
+from jaxhybrid.methods import hybrid
+from jaxhybrid.kinematics import ik
+from jaxhybrid.demos.demonstrations import find_duplicate_demos
 from jaxhybrid.errors import (ConvergenceWarning, DataWarning, EmptyComponentWarning, GoalNotReachedWarning,
                               InvalidInputError, ModelWarning)
-from jaxhybrid.nullspace import ConstantVelocity
-from jaxhybrid.pallas_ik import ik_pass_batch_pallas
-from jaxhybrid.robot import load_robot, planar_arm, planar_xml
+from jaxhybrid.kinematics.nullspace import ConstantVelocity
+from jaxhybrid.kinematics.pallas import ik_pass_batch_pallas
+from jaxhybrid.kinematics.robot import load_robot, planar_arm, planar_xml
 
 SETTINGS = jh.MethodSettings(num_updates=3, num_rollouts=4)
 
@@ -324,7 +325,7 @@ def test_nan_and_wrong_size_goals_are_refused_naming_the_goal(planar_policy):
 
 
 def test_load_npz_of_a_damaged_or_pickled_file_names_the_file(tmp_path):
-    from jaxhybrid.demos import load_npz
+    from jaxhybrid.demos.loading import load_npz
 
     damaged = tmp_path / "damaged.npz"
     damaged.write_bytes(b"PK\x03\x04 truncated")

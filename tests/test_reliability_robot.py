@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError, ModelError, ModelWarning, UnknownNameError
-from jaxhybrid.robot import load_robot
+from jaxhybrid.kinematics.robot import load_robot
 
 KEYED_XML = """
 <mujoco model="keyed">
@@ -137,9 +137,9 @@ def test_degree_ranges_that_are_real_degrees_or_explicit_units_do_not_warn(tmp_p
 
 import jax.numpy as jnp  # noqa: E402
 
-from jaxhybrid import ik  # noqa: E402
-from jaxhybrid.nullspace import ConstantVelocity  # noqa: E402
-from jaxhybrid.robot import planar_arm  # noqa: E402
+from jaxhybrid.kinematics import ik  # noqa: E402
+from jaxhybrid.kinematics.nullspace import ConstantVelocity  # noqa: E402
+from jaxhybrid.kinematics.robot import planar_arm  # noqa: E402
 
 
 def test_planar_arm_step_is_the_undamped_pseudo_inverse():

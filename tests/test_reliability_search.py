@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError, NonFiniteError
-from jaxhybrid.search import (SearchConfig, check_trace, effective_sample_size, make_search_params, reward_weights,
+from jaxhybrid.methods.search import (SearchConfig, check_trace, effective_sample_size, make_search_params, reward_weights,
                               run_search, run_search_checked)
 
 

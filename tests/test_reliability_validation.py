@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import ik
+from jaxhybrid.kinematics import ik
 from jaxhybrid._validate import as_finite_array, check_shape, in_range, integer, interval, positive, scalar
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.gmm import EMConfig
-from jaxhybrid.gmr import gmr
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
-from jaxhybrid.robot import planar_arm
+from jaxhybrid.primitives.gmm import EMConfig
+from jaxhybrid.primitives.gmr import gmr
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity
+from jaxhybrid.kinematics.robot import planar_arm
 
 
 @pytest.mark.parametrize("value", [2.5, 2.0, True, "3", None, np.float64(3.0), np.array([3])])
@@ -104,7 +104,7 @@ def test_robot_check_posture_names_field_and_joint():
 
 
 def test_gmr_in_dims_errors_name_the_field():
-    from jaxhybrid.gmm import GMM
+    from jaxhybrid.primitives.gmm import GMM
 
     gmm = GMM(jnp.ones(1), jnp.zeros((1, 2)), jnp.eye(2)[None])
     with pytest.raises(InvalidInputError, match="in_dims: .*out of range"):

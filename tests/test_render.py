@@ -3,7 +3,7 @@
 References: MuJoCo C (``mj_kinematics`` / ``mj_jacSite``) on the COMAN model with its visual geoms
 removed through ``MjSpec``; closed-form linear interpolation for the resampling; the rendered
 files read back with imageio. Rendering tests skip, with the reason, only when no OpenGL backend
-works here (see ``jaxhybrid.render.render_status``).
+works here (see ``jaxhybrid.app.render.render_status``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import pytest
 
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.paper.coman import coman
-from jaxhybrid import render
-from jaxhybrid.robot import load_robot
+from jaxhybrid.app import render
+from jaxhybrid.kinematics.robot import load_robot
 
 _TINY_XML = """<mujoco model="tiny"><compiler angle="radian" autolimits="true"/><worldbody>
 <body name="base"><joint name="j0" axis="0 0 1" range="-2 2"/><inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
@@ -61,7 +61,7 @@ def test_coman_visuals_leave_kinematics_and_mass_unchanged():
     m = robot.model
     from importlib import resources
 
-    bare = _without_visuals(resources.files("jaxhybrid.models").joinpath("coman_right_arm.xml").read_text())
+    bare = _without_visuals(resources.files("jaxhybrid.paper.models").joinpath("coman_right_arm.xml").read_text())
     assert bare.ngeom == 0 and m.ngeom >= 15  # capsules along the links, a hand, a torso
     vis = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(m.ngeom)]
     assert {"v_upper_arm", "v_forearm_a", "v_palm", "v_torso"} <= set(vis)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxhybrid import checkpoint
+from jaxhybrid.app import checkpoint
 from jaxhybrid.paper import experiment
 
 REPO = Path(__file__).resolve().parents[1]
@@ -198,7 +198,7 @@ def test_rerun_sweep_skips_finished_jobs_and_keys_folders_by_config(sweep, cache
 
 
 def test_stage_helper_skips_finished_stages(tmp_path):
-    from jaxhybrid.gradient import GradientTrace
+    from jaxhybrid.methods.gradient import GradientTrace
 
     arrays, stages, saved = {}, {}, []
     trace = GradientTrace(cost=np.arange(3.0), grad_norm=np.ones(3), theta=np.zeros((3, 2)))

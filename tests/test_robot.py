@@ -1,11 +1,11 @@
-"""Tests of jaxhybrid.robot: loading, name errors, limits, COMAN vs IIT's URDF."""
+"""Tests of jaxhybrid.kinematics.robot: loading, name errors, limits, COMAN vs IIT's URDF."""
 
 import mujoco
 import numpy as np
 import pytest
 
 from jaxhybrid.errors import InvalidInputError, ModelError, UnknownNameError
-from jaxhybrid.robot import load_robot, planar_arm, planar_xml
+from jaxhybrid.kinematics.robot import load_robot, planar_arm, planar_xml
 from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
 
 TREE_XML = """

@@ -7,8 +7,8 @@ import optax
 import pytest
 
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.gradient import run_gradient
-from jaxhybrid.search import SearchConfig, make_search_params, reward_weights, run_search
+from jaxhybrid.methods.gradient import run_gradient
+from jaxhybrid.methods.search import SearchConfig, make_search_params, reward_weights, run_search
 
 TARGET = jnp.array([0.3, -0.2, 0.1])
 
@@ -69,7 +69,7 @@ def test_gradient_variant_reaches_optimum():
 
 def test_cmaes_baseline_reaches_optimum():
     pytest.importorskip("evosax")
-    from jaxhybrid.cmaes import run_cmaes
+    from jaxhybrid.methods.cmaes import run_cmaes
 
     theta, trace = jax.jit(lambda k: run_cmaes(k, quad, jnp.zeros(3), sigma0=0.1, population_size=12, num_generations=80))(jax.random.key(1))
     assert float(quad(theta)) < 1e-4
@@ -96,7 +96,7 @@ def test_bad_search_config_names_the_field(kwargs, field):
 
 def quad_parts(thetas):
     """A toy cost in parts: J = 2 a + 0.5 b + c with a, b, c quadratics in theta."""
-    from jaxhybrid.costs import CostParts
+    from jaxhybrid.methods.costs import CostParts
 
     a = quad(thetas)
     b = jnp.sum(thetas**2, axis=-1)
@@ -126,7 +126,7 @@ def test_parts_of_a_toy_cost_are_traced_and_the_search_is_unchanged():
 
 
 def test_parts_of_a_wrong_shape_name_the_part():
-    from jaxhybrid.costs import CostParts
+    from jaxhybrid.methods.costs import CostParts
 
     params = make_search_params(3, sigma_eps=1e-2)
     bad = lambda th: CostParts(*(jnp.sum(th, -1),) * 3, jnp.zeros(2))  # noqa: E731
@@ -138,7 +138,7 @@ def test_hybrid_parts_sum_to_the_trace_cost_and_equal_evaluate_rollout():
     """On a planar arm: ``batch_cost_parts`` in the search; its traced parts, weighted by gamma, give
     the traced cost, and equal an independent ``evaluate_rollout`` at every traced mean theta."""
     import jaxhybrid as jh
-    from jaxhybrid import hybrid
+    from jaxhybrid.methods import hybrid
     from tests.test_policy import _planar_demos
 
     robot = jh.planar_arm(3)

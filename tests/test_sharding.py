@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid.sharding import batch_mesh, shard_batched
+from jaxhybrid.app.sharding import batch_mesh, shard_batched
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -26,8 +26,8 @@ def test_single_device_equals_plain():
 SCRIPT = textwrap.dedent(
     """
     import jax, jax.numpy as jnp, numpy as np
-    from jaxhybrid.sharding import shard_batched, batch_mesh
-    from jaxhybrid.search import SearchConfig, make_search_params, run_search
+    from jaxhybrid.app.sharding import shard_batched, batch_mesh
+    from jaxhybrid.methods.search import SearchConfig, make_search_params, run_search
     assert len(jax.devices()) == 4, jax.devices()
     target = jnp.linspace(-1, 1, 30).reshape(10, 3)         # 10 "goals": not a multiple of 4
     params = make_search_params(3, c=3.0, sigma_eps=1e-2)

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 import jaxhybrid as jh
-from jaxhybrid import collect
+from jaxhybrid.app import collect
 from tests.test_policy import _planar_demos
 
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher")

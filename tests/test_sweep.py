@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 
 import jaxhybrid as jh
-from jaxhybrid import cli, hybrid, sweep
-from jaxhybrid.config import defaults
+from jaxhybrid import cli
+from jaxhybrid.methods import hybrid
+from jaxhybrid.app import sweep
+from jaxhybrid.app.config import defaults
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.search import SearchConfig, make_search_params, run_search
+from jaxhybrid.methods.search import SearchConfig, make_search_params, run_search
 from tests.test_policy import _planar_demos
 
 REPO = Path(__file__).resolve().parents[1]
@@ -127,7 +129,7 @@ def test_sweep_command_writes_one_row_per_combination(planar_cfg, tmp_path):
     cfg, _ = planar_cfg
     cfg = copy.deepcopy(cfg)
     cfg["sweep"] = {"c": [1, 3, 10], "seeds": [0, 1], "d_floor": [], "batch_size": 0}
-    res = sweep.sweep_command(cfg, str(tmp_path), progress=lambda s: None)
+    res = cli.sweep_command(cfg, str(tmp_path), progress=lambda s: None)
     data = json.loads((tmp_path / "results.json").read_text())
     assert data["format"] == "jaxhybrid-sweep" and data["reference"] == "demo_mean"
     rows = data["rows"]
@@ -167,7 +169,7 @@ def test_bad_sweep_values_name_the_setting_before_anything_is_built(planar_cfg, 
     monkeypatch.setattr(cli, "make_robot", built)
     monkeypatch.setattr(sweep, "run_sweep", built)
     with pytest.raises(InvalidInputError) as err:
-        sweep.sweep_command(cfg, str(tmp_path), progress=lambda s: None)
+        cli.sweep_command(cfg, str(tmp_path), progress=lambda s: None)
     assert err.value.field == field
 
 

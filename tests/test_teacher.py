@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import ik, nullspace
+from jaxhybrid.kinematics import ik
+from jaxhybrid.kinematics import nullspace
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.paper.coman import coman
 from jaxhybrid.paper.teacher import Teacher, coman_teacher, minimum_jerk

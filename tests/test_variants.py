@@ -1,4 +1,4 @@
-"""hybrid_residual (jaxhybrid.variants): settings validated naming the field, theta = 0 is
+"""hybrid_residual (jaxhybrid.methods.variants): settings validated naming the field, theta = 0 is
 joint_prior, the search never ends above joint_prior's cost, the goal is reached, ablation names."""
 
 import dataclasses
@@ -8,13 +8,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid import variants
-from jaxhybrid.demos import make_demonstrations
+from jaxhybrid.methods import variants
+from jaxhybrid.demos.demonstrations import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.methods import MethodSettings, get_method, registered_methods
+from jaxhybrid.methods.registry import MethodSettings, get_method, registered_methods
 from jaxhybrid.paper.coman import coman
 from jaxhybrid.paper.teacher import teacher_family
-from jaxhybrid.policy import HybridPolicy
+from jaxhybrid.app.policy import HybridPolicy
 
 GOAL = np.array([0.3, -0.18, 0.17])
 
@@ -70,7 +70,7 @@ def test_search_reaches_goal_and_never_ends_above_joint_prior_cost(policy):
 
 
 def test_pibb_keeps_more_effective_samples_than_eq15_on_large_costs():
-    from jaxhybrid.search import effective_sample_size, reward_weights
+    from jaxhybrid.methods.search import effective_sample_size, reward_weights
 
     costs = jnp.linspace(1e4, 1.2e4, 32)
     ess_pibb = effective_sample_size(reward_weights(costs, 10.0, "pibb"))

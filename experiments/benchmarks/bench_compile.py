@@ -67,7 +67,7 @@ def child(cache: str) -> dict:
     tmp = tempfile.mkdtemp(prefix="bench_compile_")
     st = measure("prepare (EM fits, teacher, problems)", lambda: experiment.prepare(cfg, tmp, progress=lambda s: None,
                                                                                    resume=False))
-    from jaxhybrid.export_cache import compile_exported
+    from jaxhybrid.app.export_cache import compile_exported
 
     # as the command does: through the traced programs kept beside the cache (jax.export)
     for name, (fn, args) in experiment.stage_functions(st).items():

@@ -21,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 from sklearn.mixture import GaussianMixture
 
-from jaxhybrid.dmp import affine_rollout, apply_affine, extract_forcing, make_dmp_params, rollout
-from jaxhybrid.gmm import EMConfig, fit_gmm, init_kbins
-from jaxhybrid.gmr import gmr
-from jaxhybrid.pdmp import forcing_dataset as _raw_forcing_dataset
+from jaxhybrid.primitives.dmp import affine_rollout, apply_affine, extract_forcing, make_dmp_params, rollout
+from jaxhybrid.primitives.gmm import EMConfig, fit_gmm, init_kbins
+from jaxhybrid.primitives.gmr import gmr
+from jaxhybrid.primitives.pdmp import forcing_dataset as _raw_forcing_dataset
 
 
 def forcing_dataset(params, positions):

@@ -40,9 +40,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxhybrid import ik  # noqa: E402
-from jaxhybrid.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity  # noqa: E402
-from jaxhybrid.pallas_ik import PallasKinematics  # noqa: E402
+from jaxhybrid.kinematics import ik  # noqa: E402
+from jaxhybrid.kinematics.nullspace import ConstantVelocity, PostureAttractor, RBFVelocity  # noqa: E402
+from jaxhybrid.kinematics.pallas import PallasKinematics  # noqa: E402
 
 T0 = time.perf_counter()
 TOL_Q, TOL_X = 1e-4, 1e-5  # kernel vs the float32 chain
@@ -75,7 +75,7 @@ def _data_dir():
 
 def robots():
     from jaxhybrid.paper.coman import coman
-    from jaxhybrid.robot import load_robot
+    from jaxhybrid.kinematics.robot import load_robot
 
     out = {"coman": coman()}
     data = _data_dir()

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxhybrid as jh
-from jaxhybrid import hybrid
+from jaxhybrid.methods import hybrid
 
 
 def main():

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxhybrid import ik
-from jaxhybrid.nullspace import ConstantVelocity
+from jaxhybrid.kinematics import ik
+from jaxhybrid.kinematics.nullspace import ConstantVelocity
 from jaxhybrid.paper.coman import COMAN_GOALS, coman
 
 

@@ -28,13 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid import ik, pose_ik
-from jaxhybrid import quaternion as qt
-from jaxhybrid.datasets import sawyer_robot
-from jaxhybrid.demo_files import atomic_write
-from jaxhybrid.nullspace import ConstantVelocity
+from jaxhybrid.kinematics import ik
+from jaxhybrid.kinematics import pose_ik
+from jaxhybrid.primitives import quaternion as qt
+from jaxhybrid.demos.datasets import sawyer_robot
+from jaxhybrid._files import atomic_write
+from jaxhybrid.kinematics.nullspace import ConstantVelocity
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.pose_kinematics import pose_kinematics
+from jaxhybrid.kinematics.pose import pose_kinematics
 
 
 def _interleaved_times(fns, runs: int) -> list[dict]:

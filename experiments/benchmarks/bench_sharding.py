@@ -16,7 +16,7 @@ import jax
 import numpy as np
 
 from hybrid_setup import build, env_info, random_goals
-from jaxhybrid.sharding import batch_mesh, shard_batched
+from jaxhybrid.app.sharding import batch_mesh, shard_batched
 
 
 def timed(fn, *args, repeats):

@@ -114,7 +114,7 @@ def main(argv=None) -> dict:
     result["compile_cache_files"] = {k: sum(1 for _ in (work / f"cache_{k}").rglob("*")) if (work / f"cache_{k}").exists()
                                      else 0 for k in ("sweep", "multirun")}
     out = Path(a.out)
-    from jaxhybrid.demo_files import atomic_write
+    from jaxhybrid._files import atomic_write
 
     with atomic_write(out) as tmp:
         tmp.write_text(json.dumps(result, indent=2) + "\n")

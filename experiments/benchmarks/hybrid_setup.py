@@ -10,9 +10,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxhybrid import hybrid  # noqa: E402
+from jaxhybrid.methods import hybrid  # noqa: E402
 from jaxhybrid.paper.experiment import DEFAULTS, make_goal_search, make_nullspace, merge, setup, versions  # noqa: E402
-from jaxhybrid.search import SearchConfig, make_search_params  # noqa: E402
+from jaxhybrid.methods.search import SearchConfig, make_search_params  # noqa: E402
 
 
 @functools.lru_cache(maxsize=1)
@@ -22,10 +22,10 @@ def _setup():
 
 
 def build(num_rollouts=32, num_updates=250, backend="chain", **kernel_options):
-    """``backend``: "chain" (XLA, the default) or "pallas" (the IK pass as one kernel, jaxhybrid.pallas_ik)."""
+    """``backend``: "chain" (XLA, the default) or "pallas" (the IK pass as one kernel, jaxhybrid.kinematics.pallas)."""
     cfg, (robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig) = _setup()
     if backend == "pallas":
-        from jaxhybrid.pallas_ik import PallasKinematics  # noqa: E402
+        from jaxhybrid.kinematics.pallas import PallasKinematics  # noqa: E402
 
         kin = PallasKinematics.from_chain(kin, **kernel_options)
     elif backend != "chain":

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 import jaxhybrid as jh
-from jaxhybrid.ik import straight_path
+from jaxhybrid.kinematics.ik import straight_path
 
 
 def demonstrate(robot, goal, style, num_steps=200, duration=4.0, gain=2.0):

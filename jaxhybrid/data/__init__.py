@@ -1,1 +1,1 @@
-"""Data sets shipped inside jaxhybrid (read them through :mod:`jaxhybrid.datasets`)."""
+"""Data sets shipped inside jaxhybrid (read them through :mod:`jaxhybrid.demos.datasets`)."""

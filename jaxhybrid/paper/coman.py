@@ -3,7 +3,7 @@
 Frame: COMAN's ``Waist`` (= ``base_link``): x forward, y left, z up, origin at the waist link. The
 paper's two Cartesian goals (Huang et al., ICRA 2018, Sec. V) are :data:`COMAN_GOALS`, in that frame;
 both are reachable within the joint limits from :data:`COMAN_Q_START` (``tests/test_ik.py`` checks it).
-The model itself (``jaxhybrid/models/coman_right_arm.xml``) is built from IIT's URDF.
+The model itself (``jaxhybrid/paper/models/coman_right_arm.xml``) is built from IIT's URDF.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from importlib import resources
 
 import numpy as np
 
-from jaxhybrid.robot import Robot, load_robot
+from jaxhybrid.kinematics.robot import Robot, load_robot
 
 #: COMAN start posture (rad), order of ``coman().joint_names``: waist straight, right arm hanging
 #: slightly forward and out (RShSag -0.3, RShLat -0.2) with the elbow bent 0.8 rad; every joint is
@@ -31,5 +31,5 @@ def coman() -> Robot:
     Joints: WaistLat, WaistSag, WaistYaw, RShSag, RShLat, RShYaw, RElbj, RForearmPlate, RWrj1, RWrj2.
     Frame: Waist (= base_link). ``q_start`` is :data:`COMAN_Q_START`; goals :data:`COMAN_GOALS`.
     """
-    xml = resources.files("jaxhybrid.models").joinpath("coman_right_arm.xml").read_text()
+    xml = resources.files("jaxhybrid.paper.models").joinpath("coman_right_arm.xml").read_text()
     return load_robot(xml, ee="right_hand", q_start=COMAN_Q_START, name="coman_right_arm")

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
-import platform
 import time
-from importlib import metadata
 from pathlib import Path
 from functools import partial
 from types import SimpleNamespace
@@ -23,26 +21,30 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxhybrid import checkpoint, hybrid, nullspace as ns, progress as progress_
+from jaxhybrid.app import checkpoint
+from jaxhybrid.methods import hybrid
+from jaxhybrid.kinematics import nullspace as ns
+from jaxhybrid.app import progress as progress_
 from jaxhybrid.paper import plots
-from jaxhybrid.config import defaults
-from jaxhybrid.demo_files import atomic_write
-from jaxhybrid.demos import make_demonstrations
+from jaxhybrid.app.config import defaults
+from jaxhybrid._files import atomic_write
+from jaxhybrid.app.provenance import versions  # noqa: F401 (part of this module's API)
+from jaxhybrid.demos.demonstrations import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.gmm import EMConfig
-from jaxhybrid.gradient import GradientTrace, run_gradient
+from jaxhybrid.primitives.gmm import EMConfig
+from jaxhybrid.methods.gradient import GradientTrace, run_gradient
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.search import SearchConfig, SearchTrace, make_search_params, run_search
+from jaxhybrid.methods.search import SearchConfig, SearchTrace, make_search_params, run_search
 from jaxhybrid.paper.teacher import coman_teacher
 
-#: The schema's defaults (:class:`jaxhybrid.config.RunConfig`): the paper's hand-shake on COMAN.
+#: The schema's defaults (:class:`jaxhybrid.app.config.RunConfig`): the paper's hand-shake on COMAN.
 DEFAULTS = defaults()
 #: The settings the paper's experiment reads (the command line hands it only these).
 PAPER_KEYS = ("robot", "task", "optimizer", "gradient", "cmaes", "methods", "nullspace", "cost", "ik", "seed", "figures",
               "media")
 #: Settings that change only what is drawn, not any result (left out of the checkpoint's hash).
 OUTPUT_ONLY_KEYS = ("figures", "media")
-#: The run folder's checkpoint (see :mod:`jaxhybrid.checkpoint`).
+#: The run folder's checkpoint (see :mod:`jaxhybrid.app.checkpoint`).
 CHECKPOINT = "checkpoint.npz"
 _log = logging.getLogger("jaxhybrid.experiment")
 
@@ -69,17 +71,6 @@ def make_nullspace(cfg: dict, robot):
     raise InvalidInputError("nullspace.kind", f"must be constant, rbf or attractor, got {kind!r}")
 
 
-def versions() -> dict:
-    out = {"python": platform.python_version(), "platform": platform.platform()}
-    for pkg in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "numpy", "evosax", "hydra-core"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    out["device"] = str(jax.devices()[0])
-    return out
-
-
 def write_json_atomic(path: Path, data) -> None:
     """Write JSON through a temporary file in the same folder and rename (never a half file)."""
     path = Path(path)
@@ -90,7 +81,7 @@ def write_json_atomic(path: Path, data) -> None:
 def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> Callable:
     """``search(key, theta0, problem) -> (theta, trace)``: eq. 15 for one goal, vmappable over goals/seeds.
 
-    The cost is :func:`jaxhybrid.hybrid.batch_cost_parts`, so ``trace.parts`` (U, 3) holds J_e,
+    The cost is :func:`jaxhybrid.methods.hybrid.batch_cost_parts`, so ``trace.parts`` (U, 3) holds J_e,
     J_l, J_s of the mean theta before every update (``trace.cost = trace.parts @ gamma``).
     """
     def search(key, theta, problem):
@@ -101,7 +92,7 @@ def make_goal_search(kin, model, nspace, params, hconfig, sparams, sconfig) -> C
 
 def _timed(fn, *args, label: str = "function", compiled=None):
     """(compile seconds, run seconds, result, compiled) of jit-compiled ``fn`` (both in a worker thread);
-    ``compiled``: an already compiled ``(program, seconds)`` (see :func:`jaxhybrid.progress.compile_many`)."""
+    ``compiled``: an already compiled ``(program, seconds)`` (see :func:`jaxhybrid.app.progress.compile_many`)."""
     compiled, c = compiled if compiled is not None else progress_.compile_call(fn, *args, label=label)
     t1 = time.perf_counter()
     out = progress_.call(compiled, *args)
@@ -150,7 +141,7 @@ def prepare(cfg: dict | None, out_dir, progress: Callable[[str], None] = _log.in
     """Stage 1: validate every setting, build the robot, the teacher's demos, the model and the problems.
 
     With ``resume`` (default) a ``checkpoint.npz`` in ``out_dir`` is loaded (and refused with
-    :class:`~jaxhybrid.checkpoint.CheckpointError` if it belongs to another configuration or is
+    :class:`~jaxhybrid.app.checkpoint.CheckpointError` if it belongs to another configuration or is
     damaged) before any expensive work; :func:`optimise` goes on from it.
     """
     cfg = merge(DEFAULTS, cfg)
@@ -220,7 +211,7 @@ TRACED_KEYS = {"optimizer": ("c",), "cost": ("gamma", "d_floor"), "task": ("goal
 
 def program_key(cfg: dict | None) -> str:
     """The key of the exported stage programs: :func:`config_hash` without :data:`TRACED_KEYS` (the
-    arguments' shapes, which the key of :func:`jaxhybrid.export_cache.compile_exported` holds too,
+    arguments' shapes, which the key of :func:`jaxhybrid.app.export_cache.compile_exported` holds too,
     cover the number of goals and the size of Sigma_eps)."""
     full = merge(DEFAULTS, cfg)
     kept = {k: (dict(full[k]) if isinstance(full[k], dict) else full[k]) for k in PAPER_KEYS if k not in OUTPUT_ONLY_KEYS}
@@ -290,7 +281,7 @@ def stage_functions(st: Stage) -> dict:
 
         out["gradient"] = (grad_all, (consts, problems))
     if method_enabled(cfg, "cmaes"):
-        from jaxhybrid.cmaes import run_cmaes
+        from jaxhybrid.methods.cmaes import run_cmaes
 
         def cma_all(consts, keys, problems):
             kin, model, params, _ = consts
@@ -343,7 +334,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
     in the run folder is rewritten (atomically) with theta, the trace so far, the chunk index and
     the finished stages. A run started again on the same folder with the same configuration goes
     on from there (bitwise the same result on CPU). Every compiled call runs in a worker thread
-    (:func:`jaxhybrid.progress.call`), so Ctrl-C stops the run at once; the last checkpoint stays.
+    (:func:`jaxhybrid.app.progress.call`), so Ctrl-C stops the run at once; the last checkpoint stays.
     """
     cfg, goals, sconfig, num_updates, nspace, sparams, kin, model, params, hconfig, num_runs, num_goals, problems = st.cfg, st.goals, st.sconfig, st.num_updates, st.nspace, st.sparams, st.kin, st.model, st.params, st.hconfig, st.num_runs, st.num_goals, st.problems
     ck_arrays = dict(st.resume.arrays) if st.resume is not None else {}
@@ -416,7 +407,7 @@ def optimise(st: Stage, progress: Callable[[str], None] = _log.info) -> Stage:
                           lambda: _timed(fns["gradient"][0], *fns["gradient"][1], label="gradient",
                                          compiled=precompiled.get("gradient")))
     if "cmaes" in fns:
-        from jaxhybrid.cmaes import CMAESTrace
+        from jaxhybrid.methods.cmaes import CMAESTrace
 
         cma_run = _stage(ck_arrays, ck_stages, "cmaes", CMAESTrace, save_checkpoint, progress,
                          lambda: _timed(fns["cmaes"][0], *fns["cmaes"][1], label="CMA-ES",
@@ -623,7 +614,7 @@ def _figures(out, cfg, robot, kin, model, demos, problems, base, final, truth_q,
             joint_idx=joint_idx, joint_names=names,
             title=f"{cfg['task']['name']}: goal {np.array2string(np.asarray(prob.goal), precision=3)} (run 0)")
     # Fig. 5: GMM over (s, f) with GMR, one Cartesian and one joint dimension
-    from jaxhybrid.pdmp import forcing_dataset
+    from jaxhybrid.primitives.pdmp import forcing_dataset
 
     panels = []
     for pd, data_pos, dim, label in ((model.cart, demos.cartesian, 2, "Cartesian z forcing"),
@@ -666,15 +657,3 @@ def sample_reachable_goals(teacher, num: int, seed: int = 0, low=(0.12, -0.30, 0
             continue
         goals.append(g)
     return np.asarray(goals), np.asarray(truths)
-
-
-def run_random_goals(cfg: dict | None, out_dir, num_goals: int = 100, seed: int = 0,
-                     progress: Callable[[str], None] = _log.info, **kwargs) -> dict:
-    """Every comparator (theta0, joint_prior, joint_dmp0, hybrid, hybrid_residual) on ``num_goals``
-    random reachable goals: :func:`jaxhybrid.paper.random_goals.run_random_goals` (``kwargs`` go there).
-
-    Writes ``random_goals.json`` and ``fig_random_goals.png`` into ``out_dir``.
-    """
-    from jaxhybrid.paper import random_goals
-
-    return random_goals.run_random_goals(cfg, out_dir, num_goals, seed, progress, **kwargs)

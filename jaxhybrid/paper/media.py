@@ -1,8 +1,8 @@
 """The run's media: a video of the executed motions and a 3-D figure of the hand paths.
 
 :func:`write_run_media` is what the experiment calls after its figures. Rendering needs a working
-offscreen OpenGL (EGL or OSMesa, see :func:`jaxhybrid.render.render_status`); without one it
-logs a warning (logger ``jaxhybrid.render``, so it reaches hydra's ``run.log``), says why in
+offscreen OpenGL (EGL or OSMesa, see :func:`jaxhybrid.app.render.render_status`); without one it
+logs a warning (logger ``jaxhybrid.app.render``, so it reaches hydra's ``run.log``), says why in
 its result and still writes the 3-D figure (matplotlib only); it raises no Python warning, so a
 run (or a test under ``filterwarnings = error``) goes on unaffected.
 """
@@ -20,7 +20,7 @@ import numpy as np
 
 from jaxhybrid import _validate
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.render import RenderSettings, RenderWarning, render_motion
+from jaxhybrid.app.render import RenderSettings, RenderWarning, render_motion
 
 logger = logging.getLogger("jaxhybrid.paper.media")
 
@@ -44,14 +44,14 @@ def write_run_media(out_dir, robot, motions: Mapping[str, np.ndarray], goal, dt:
 
     Args:
         out_dir: the run folder.
-        robot: the :class:`jaxhybrid.robot.Robot` that executed the motions.
+        robot: the :class:`jaxhybrid.kinematics.robot.Robot` that executed the motions.
         motions: label -> (N, D) executed joint trajectory (e.g. ``{"hybrid": ..., "theta0": ...,
             "teacher": ...}``); the first is drawn opaque, the others translucent, one colour each.
         goal: (3,) the Cartesian goal, marked in the video and the figure.
         dt: sample period [s] of the trajectories (the video plays in motion time at 30 fps).
         demos_x: optional (M, N, 3) demonstrated hand paths, drawn in the 3-D figure.
         progress: optional callable receiving one-line status messages.
-        settings: :class:`jaxhybrid.render.RenderSettings` (default: 640 x 480 overlay at 30 fps).
+        settings: :class:`jaxhybrid.app.render.RenderSettings` (default: 640 x 480 overlay at 30 fps).
 
     Returns:
         A JSON-ready dict. Rendered: ``available`` True, ``files`` (name -> path), ``render_s``

@@ -22,9 +22,9 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Ellipse, Patch  # noqa: E402
 
-from jaxhybrid.demo_files import atomic_write  # noqa: E402
+from jaxhybrid._files import atomic_write  # noqa: E402
 
-#: motion colours shared with the video (jaxhybrid.render.PALETTE order): blue, red, green, ...
+#: motion colours shared with the video (jaxhybrid.app.render.PALETTE order): blue, red, green, ...
 MOTION_COLOURS = ("#1f66d9", "#d92e29", "#269e33", "#f28c0d", "#8c4dbf", "#8c5933")
 
 

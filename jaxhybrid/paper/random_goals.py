@@ -3,13 +3,13 @@
 :func:`run_random_goals` draws ``num_goals`` goals uniformly in a box that the teacher reaches
 (:func:`jaxhybrid.paper.experiment.sample_reachable_goals`), fits the hybrid model once on the
 task's demonstrations, and runs every comparator of :data:`METHODS` through the method registry
-(:func:`jaxhybrid.methods.get_method`): the no-search baselines ``theta0``, ``joint_prior`` and
+(:func:`jaxhybrid.methods.registry.get_method`): the no-search baselines ``theta0``, ``joint_prior`` and
 ``joint_dmp0``, the paper's ``hybrid`` (eq. 15) and the improved ``hybrid_residual``
-(:mod:`jaxhybrid.variants`). Each method is compiled once, vmapped over goals, and run over the
+(:mod:`jaxhybrid.methods.variants`). Each method is compiled once, vmapped over goals, and run over the
 goals in batches of ``goal_batch`` (the last batch padded), with a progress line per batch; goal g
 always gets the PRNG key ``fold_in(key(seed), g)``, so a result does not depend on the batching.
 
-Scores against the teacher's own motion towards the goal (:func:`jaxhybrid.evaluate.score`, the
+Scores against the teacher's own motion towards the goal (:func:`jaxhybrid.app.evaluate.score`, the
 leave-one-out scores): ``E_q_deg`` (primary: RMS over samples and joints, degrees), ``E_g_mm``,
 ``samples_beyond_limits``, ``final_posture_deg`` and ``path_rms_mm`` (to the teacher's hand path).
 The summary holds the median and quartiles of every score per method, the best baseline (lowest
@@ -17,7 +17,7 @@ median ``E_q_deg``), every method's win rate against it and against the per-goal
 and the paired Wilcoxon p-value.
 
 After every method the finished methods' arrays go into ``random_goals_checkpoint.npz``
-(:mod:`jaxhybrid.checkpoint`, atomic); a run started again on the folder with the same settings
+(:mod:`jaxhybrid.app.checkpoint`, atomic); a run started again on the folder with the same settings
 loads them instead of running them again. ``random_goals.json`` and ``fig_random_goals.png`` are
 written atomically at the end.
 """
@@ -34,9 +34,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid import checkpoint, hybrid, methods as _methods, progress as progress_
+from jaxhybrid.app import checkpoint
+from jaxhybrid.methods import hybrid
+from jaxhybrid.methods import registry as _methods
+from jaxhybrid.app import progress as progress_
 from jaxhybrid.errors import InvalidInputError
-from jaxhybrid.evaluate import score
+from jaxhybrid.app.evaluate import score
 from jaxhybrid.paper import plots
 
 #: The comparators, in the order of the table and the figure.
@@ -45,7 +48,7 @@ METHODS = ("theta0", "joint_prior", "joint_dmp0", "hybrid", "hybrid_residual")
 BASELINES = ("theta0", "joint_prior", "joint_dmp0")
 SCORES = ("E_q_deg", "E_g_mm", "samples_beyond_limits", "final_posture_deg", "path_rms_mm")
 CHECKPOINT = "random_goals_checkpoint.npz"
-#: What a checkpoint keeps of a method's :class:`~jaxhybrid.methods.AdaptResult` (all (G, ...)).
+#: What a checkpoint keeps of a method's :class:`~jaxhybrid.methods.registry.AdaptResult` (all (G, ...)).
 _KEPT = ("q", "ee", "goal_error", "num_beyond_limits", "initial_cost")
 _log = logging.getLogger("jaxhybrid.random_goals")
 
@@ -62,7 +65,7 @@ def method_settings(cfg: dict) -> _methods.MethodSettings:
 
 def method_functions(names, settings: _methods.MethodSettings) -> dict:
     """name -> method function; a residual variant gets the run's update and rollout counts."""
-    from jaxhybrid import variants
+    from jaxhybrid.methods import variants
 
     out = {}
     for name in names:

@@ -283,13 +283,13 @@ def teacher_family(robot, family: str = "posture", task: str = "handshake", *, p
 
 def teacher_demos(robot, teacher: Teacher, goal, num_demos: int = 4, *, spread: float = 0.04, seed: int = 0,
                   orientation: bool = True):
-    """The teacher's demonstrations as :class:`~jaxhybrid.demos.Demonstrations`, with hand orientations.
+    """The teacher's demonstrations as :class:`~jaxhybrid.demos.demonstrations.Demonstrations`, with hand orientations.
 
     ``time``, ``cartesian`` and ``joints`` are exactly those of :meth:`Teacher.demonstrations`
     stacked (the arrays the paper reproduction uses, bit for bit); the demos are named
     ``teacher0, teacher1, ...``. With ``orientation`` the hand orientation of every sample is added
     as ``quats`` (M, N, 4) wxyz: the chain's pose FK of the joint motion
-    (:func:`jaxhybrid.demos.fk_orientations`, i.e. ``pose_kinematics(robot).fk_pose`` vmapped),
+    (:func:`jaxhybrid.demos.loading.fk_orientations`, i.e. ``pose_kinematics(robot).fk_pose`` vmapped),
     so that full-pose tasks can run on COMAN.
 
     Args:
@@ -299,9 +299,10 @@ def teacher_demos(robot, teacher: Teacher, goal, num_demos: int = 4, *, spread: 
         orientation: add ``quats``.
 
     Returns:
-        ``(demos, goals)``: the :class:`~jaxhybrid.demos.Demonstrations` and the (M, 3) goals demonstrated.
+        ``(demos, goals)``: the :class:`~jaxhybrid.demos.demonstrations.Demonstrations` and the (M, 3) goals demonstrated.
     """
-    from jaxhybrid.demos import fk_orientations, make_demonstrations
+    from jaxhybrid.demos.demonstrations import make_demonstrations
+    from jaxhybrid.demos.loading import fk_orientations
 
     t, x, q, goals = teacher.demonstrations(goal, num_demos, spread=spread, seed=seed)
     demos = make_demonstrations(list(t), list(x), list(q))

@@ -1,4 +1,4 @@
-# Your demonstrations: demos.path=<file, folder or glob> (npz, CSV or HDF5; see jaxhybrid.demos.DemoSource)
+# Your demonstrations: demos.path=<file, folder or glob> (npz, CSV or HDF5; see jaxhybrid.demos.demonstrations.DemoSource)
 kind: files
 name: files
 path: ???
