@@ -74,3 +74,13 @@ def test_a_file_naming_other_classes_is_refused_not_run(tmp_path):
     out, hit = compile_exported(fn, args, name="ik", key="k", folder=tmp_path)
     assert not hit and not marker.exists()
     np.testing.assert_allclose(out(*args)["q"], jax.jit(fn)(*args)["q"], rtol=1e-6, atol=1e-7)
+
+
+def test_the_source_digest_covers_every_layer():
+    """A change in any subpackage (the kinematics, a method, a primitive) must miss the cache."""
+    from jaxhybrid.app import export_cache
+
+    names = {str(p.relative_to(export_cache.PACKAGE_ROOT)) for p in export_cache.source_files()}
+    for f in ("kinematics/chain.py", "methods/hybrid.py", "primitives/dmp.py", "app/policy.py", "cli.py"):
+        assert f in names, f
+

@@ -32,12 +32,20 @@ _log = logging.getLogger("jaxhybrid.app.export_cache")
 SUFFIX = ".jaxexport"
 
 
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # jaxhybrid/, every subpackage
+
+
+def source_files() -> list[Path]:
+    """Every ``.py`` file of the installed jaxhybrid package, in a fixed order."""
+    return sorted(PACKAGE_ROOT.rglob("*.py"))
+
+
 @lru_cache(maxsize=1)
 def source_digest() -> str:
-    """SHA-256 of every ``.py`` file of the installed jaxhybrid package (a code change misses the cache)."""
-    root = Path(__file__).resolve().parent
+    """SHA-256 of :func:`source_files` (a change to any jaxhybrid source misses the cache)."""
+    root = PACKAGE_ROOT
     h = hashlib.sha256()
-    for p in sorted(root.rglob("*.py")):
+    for p in source_files():
         h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
