@@ -66,7 +66,26 @@ from jaxhybrid.app.sharding import batch_mesh, shard_batched
 from jaxhybrid.paper.coman import COMAN_GOALS, COMAN_Q_START, coman
 from jaxhybrid.paper.teacher import Teacher, coman_teacher
 
-__version__ = "0.1.0"
+
+
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml is the one place it is written)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("jaxhybrid")
+    except PackageNotFoundError:  # a source tree on sys.path, never installed: read pyproject.toml itself
+        import tomllib
+        from pathlib import Path
+
+        pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+        try:
+            return str(tomllib.loads(pyproject.read_text())["project"]["version"])
+        except (OSError, KeyError, tomllib.TOMLDecodeError):
+            return "0+unknown"
+
+
+__version__ = _version()
 
 __all__ = [
     "DemoSource", "datasets", "evaluate", "leave_one_out", "load_demos", "save_hdf5",
