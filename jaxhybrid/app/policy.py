@@ -165,11 +165,12 @@ class HybridPolicy:
 
         Warns:
             DataWarning: fk(q_start) more than 1 cm from the demos' Cartesian start; durations that
-            differ by more than 20 % without time normalisation; (N - 1) dt different from tau;
-            identical or near-identical demos (named).
-            ConvergenceWarning: a GMM fit ended unconverged or singular;
-            EmptyComponentWarning (a ConvergenceWarning and a ModelWarning): components with weight ~0.
-            Every warning is also kept in ``info["warnings"]``.
+                differ by more than 20 % without time normalisation; (N - 1) dt different from tau;
+                identical or near-identical demos (named).
+            ConvergenceWarning: a GMM fit ended unconverged or singular.
+            EmptyComponentWarning: components with weight ~0 (a ConvergenceWarning and a ModelWarning).
+
+        Every warning is also kept in ``info["warnings"]``.
         """
         hybrid.check_demo_arrays(demos, robot)
         if not isinstance(orientation, bool):

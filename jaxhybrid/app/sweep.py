@@ -148,7 +148,7 @@ def sweep_axes(cfg: dict) -> dict[str, list]:
 
     Raises:
         InvalidInputError: naming the setting (``sweep.c``, ...) for a value of the wrong type or
-        range, or ``sweep.goals`` when neither it nor ``task.goals`` holds a goal.
+            range, or ``sweep.goals`` when neither it nor ``task.goals`` holds a goal.
 
     Examples:
         >>> from jaxhybrid.app.config import defaults

@@ -17,11 +17,11 @@ recorded (:attr:`IKResult.max_damping`).
 
 A flat direction in any orientation -- the normal of a planar arm whose plane is tilted, where J
 has no zero row but rank 2 at every posture -- is left out the same way: the eigenvector u of the
-smallest eigenvalue of :math:`J J^T` is tested on J itself, :math:`\|J^T u\|^2 \le`
-:data:`FLAT_DIRECTION_TOL` :math:`\|J\|_F^2` (:math:`\sigma \lesssim 10^{-4}\|J\|_F`), and
-:math:`\max(\|J\|_F^2, \epsilon^2)\, u u^T` is added to :math:`J J^T`. A tilted planar arm then
+smallest eigenvalue of :math:`J J^T` is tested on J itself, :math:`\\|J^T u\\|^2 \\le`
+:data:`FLAT_DIRECTION_TOL` :math:`\\|J\\|_F^2` (:math:`\\sigma \\lesssim 10^{-4}\\|J\\|_F`), and
+:math:`\\max(\\|J\\|_F^2, \\epsilon^2)\\, u u^T` is added to :math:`J J^T`. A tilted planar arm then
 steps exactly as the same arm in the x-y plane (undamped :math:`J^+` at good postures). A 3-D arm
-with :math:`\sigma_{min}` above that bound (0.1 mm for a 1-m arm) is damped exactly as before.
+with :math:`\\sigma_{min}` above that bound (0.1 mm for a 1-m arm) is damped exactly as before.
 Limitation: at a posture where a 3-D arm's J is singular to within that bound (e.g. stretched
 exactly) the direction is left out too -- the step is then the exact pseudo-inverse (no motion
 along the lost direction), but ``min_sigma`` reports the task's remaining directions. By default the Cartesian increment is closed-loop,
