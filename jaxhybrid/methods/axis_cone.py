@@ -1,4 +1,4 @@
-"""An axis-cone constraint on the adapted pose path, learned from the demonstrators' flags (issue 13).
+"""An axis-cone constraint on the adapted pose path, learned from the demonstrators' flags.
 
 Some tasks are taught with an orientation constraint that holds only part of the time: the Sawyer
 pouring demonstrators kept the object "upright within 15 degrees" while carrying it and flagged,

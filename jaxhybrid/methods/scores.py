@@ -1,4 +1,4 @@
-"""Orientation scores of full-pose tasks: goal angle, path RMS angle, axis-cone fraction (issue 13).
+"""Orientation scores of full-pose tasks: goal angle, path RMS angle, axis-cone fraction.
 
 Pure functions of **wxyz** unit quaternions (:mod:`jaxhybrid.primitives.quaternion`'s convention), jittable
 and vmappable; the caller jits. Every score is blind to the sign of a quaternion (q and -q are one

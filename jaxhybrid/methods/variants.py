@@ -1,4 +1,4 @@
-"""Improved hybrid variants beside the paper-faithful ``hybrid`` (issue 9).
+"""Improved hybrid variants beside the paper-faithful ``hybrid``.
 
 ``hybrid_residual`` -- reward-weighted search over a *residual* null-space motion on top of the
 ``joint_prior`` reference tracking, scored on the trajectory that is actually executed:

@@ -2,7 +2,7 @@
 
 Plain matplotlib (Agg); every function takes arrays and a path and writes one PNG (atomically).
 
-Readability choices (issue 11, item 8): joint panels are titled with the joint's name; in Fig. 5
+Readability choices: joint panels are titled with the joint's name; in Fig. 5
 the GMM components are outlined orange ellipses (2 std) with their centres marked, the GMR band
 a blue fill, and the phase axis is drawn so that time runs left to right (the DMP phase s falls
 from 1 as time runs, so its axis is inverted; a time axis is added on top when the panel gives
