@@ -90,7 +90,7 @@ def integer(field: str, value, *, minimum: int | None = None, maximum: int | Non
 
 def scalar(field: str, value) -> float:
     """Return a finite real scalar as a float (bools and non-scalars are refused)."""
-    if isinstance(value, bool):
+    if isinstance(value, (bool, str, bytes)):
         raise InvalidInputError(field, f"must be a number, got {value!r}")
     arr = as_finite_array(field, value, ndim=0)
     if is_tracer(arr):
@@ -133,3 +133,33 @@ def interval(field: str, low, high) -> tuple[np.ndarray, np.ndarray]:
     if bad.size:
         raise InvalidInputError(field, f"lower bound above upper bound at {bad.tolist()}")
     return lo, hi
+
+
+def check_samples(field: str, values, *, where: str = "", what: str = "", names=None, dtype=np.float32) -> np.ndarray:
+    """Refuse NaN/inf and magnitudes ``dtype`` cannot hold (float32: above 3.4e38, e.g. 1e300), naming
+    the first offending entry by demo, row and column; returns ``values`` as a float64 array.
+
+    ``values`` is one demonstration, (N,) or (N, C) samples, or -- with ``names`` given (possibly
+    empty) -- a stacked set (M, N) / (M, N, C) whose leading axis is the demonstration (``names[i]``
+    shown where known). ``where`` (e.g. the file and demo) and ``what`` (e.g. ``"joints"``) start
+    the message. Checked in float64, before a cast to ``dtype`` would turn the value into inf.
+    """
+    arr = np.asarray(values, dtype=np.float64)
+    limit = float(np.finfo(dtype).max)
+    checks = ((~np.isfinite(arr), "a NaN/inf value"),
+              (np.isfinite(arr) & (np.abs(arr) > limit), f"a value beyond the {np.dtype(dtype).name} range (|x| > {limit:.3g})"))
+    for bad, kind in checks:
+        if not bad.any():
+            continue
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        head = [f"{where}:"] if where else []
+        pos = idx
+        if names is not None:
+            head.append(f"demo {idx[0]}" + (f" ({names[idx[0]]!r})" if idx[0] < len(names) else ""))
+            pos = idx[1:]
+        if what:
+            head.append(what)
+        loc = (f" at row {pos[0]}" + (f", column {pos[1]}" if len(pos) > 1 else "")) if pos else ""
+        head.append(f"has {kind}{loc} (value {arr[idx]:.6g}; {int(bad.sum())} such value(s) in all)")
+        raise InvalidInputError(field, " ".join(head))
+    return arr

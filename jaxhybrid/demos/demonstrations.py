@@ -44,7 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxhybrid._validate import as_finite_array, in_range, scalar
+from jaxhybrid._validate import as_finite_array, check_samples, in_range, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.primitives.quaternion import check_order, check_quaternion
 
@@ -56,8 +56,6 @@ NORMALISE_ABOVE = 1.01
 """``time_normalisation="auto"`` turns normalisation on when max/min recorded duration exceeds this."""
 WARN_ABOVE = 1.2
 """With normalisation off, a warning is emitted when max/min recorded duration exceeds this."""
-
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 class Demonstrations(NamedTuple):
@@ -322,9 +320,10 @@ def make_demonstrations(times, cartesian, joints, num_steps: int | None = None, 
         num_steps = _check_num_steps(num_steps)
     ts, cs, qs = [], [], []
     for i in range(m):
-        t = _check_time(f"times[{i}]", t_list[i])
-        c = as_finite_array(f"cartesian[{i}]", c_list[i], ndim=2)
-        q = as_finite_array(f"joints[{i}]", q_list[i], ndim=2)
+        where = f"demo {i} ({names[i]!r})"
+        t = _check_time(f"times[{i}]", _demo_array(f"times[{i}]", where, "time", t_list[i], 1))
+        c = _demo_array(f"cartesian[{i}]", where, "cartesian", c_list[i], 2)
+        q = _demo_array(f"joints[{i}]", where, "joints", q_list[i], 2)
         for name, arr, ref in (("cartesian", c, cs), ("joints", q, qs)):
             if arr.shape[0] != t.size:
                 raise InvalidInputError(f"{name}[{i}]", f"has {arr.shape[0]} samples but times[{i}] has {t.size}")
@@ -442,17 +441,20 @@ def _check_values(field: str, raw, what: str, arr: np.ndarray, ndim: int) -> np.
         arr = arr[:, None]
     if arr.ndim != ndim:
         raise InvalidInputError(field, f"{where}: {what} must have {ndim} dimension(s) (samples{', columns' if ndim == 2 else ''}), got shape {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        idx = np.argwhere(bad)[0]
-        col = f", column {int(idx[1])}" if arr.ndim == 2 else ""
-        raise InvalidInputError(field, f"{where}: {what} has {int(bad.sum())} NaN/inf value(s); first at row {int(idx[0])}{col} (value {arr[tuple(idx)]})")
-    big = np.abs(arr) > _FLOAT32_MAX
-    if big.any():
-        idx = np.argwhere(big)[0]
-        col = f", column {int(idx[1])}" if arr.ndim == 2 else ""
-        raise InvalidInputError(field, f"{where}: {what} exceeds the float32 range (|x| > {_FLOAT32_MAX:.3g}) at row {int(idx[0])}{col} (value {arr[tuple(idx)]:.6g})")
-    return arr
+    return check_samples(field, arr, where=where, what=what)
+
+
+def _demo_array(field: str, where: str, what: str, value, ndim: int) -> np.ndarray:
+    """One demonstration's (L,) or (L, C) array from memory: numeric, ``ndim`` dimensions, finite and within
+    float32 (the checks of :func:`_check_values`, named by the field, demo, row and column)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(field, f"{where}: {what} cannot be read as a numeric array ({exc})") from None
+    if arr.ndim != ndim:
+        raise InvalidInputError(field, f"{where}: {what} must have {ndim} dimension(s) (samples{', columns' if ndim == 2 else ''}), "
+                                       f"got shape {arr.shape}")
+    return check_samples(field, arr, where=where, what=what)
 
 
 def _check_quats(field: str, where: str, quats, order: str, n: int) -> np.ndarray:

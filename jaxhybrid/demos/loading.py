@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import warnings
 from collections.abc import Mapping
 from contextlib import ExitStack
@@ -339,9 +340,14 @@ def _normalisation_flag(value):
 
 
 def _check_settings(src: DemoSource) -> None:
-    if src.format not in ("auto", "npz", "csv", "hdf5"):
+    for name in ("path", "data_root"):
+        if not isinstance(getattr(src, name), (str, os.PathLike)):
+            raise InvalidInputError(name, f"must be a path (a string), got {getattr(src, name)!r}")
+    if not isinstance(src.group, str):
+        raise InvalidInputError("group", f"must be an HDF5 group name (a string), got {src.group!r}")
+    if not isinstance(src.format, str) or src.format not in ("auto", "npz", "csv", "hdf5"):
         raise InvalidInputError("format", f"must be one of auto, npz, csv, hdf5; got {src.format!r}")
-    if src.cartesian not in ("file", "fk"):
+    if not isinstance(src.cartesian, str) or src.cartesian not in ("file", "fk"):
         raise InvalidInputError("cartesian", f"must be 'file' or 'fk', got {src.cartesian!r}")
     if src.num_steps is not None:
         _check_num_steps(src.num_steps)
@@ -350,7 +356,7 @@ def _check_settings(src: DemoSource) -> None:
         if val is None:
             continue
         try:
-            ok = not isinstance(val, bool) and np.isfinite(float(val)) and float(val) > 0
+            ok = not isinstance(val, (bool, str, bytes)) and np.isfinite(float(val)) and float(val) > 0
         except (TypeError, ValueError):
             ok = False
         if not ok:
@@ -377,8 +383,9 @@ def _check_settings(src: DemoSource) -> None:
         raise InvalidInputError("joint_columns", f"must be a mapping column -> joint name, got {type(src.joint_columns).__name__}")
     if isinstance(src.min_demos, bool) or not isinstance(src.min_demos, (int, np.integer)) or src.min_demos < 1:
         raise InvalidInputError("min_demos", f"must be a positive integer, got {src.min_demos!r}")
-    if isinstance(src.include, str):
-        raise InvalidInputError("include", f"must be a list of demo names, got the string {src.include!r}")
+    if isinstance(src.include, str) or not isinstance(src.include, (tuple, list)) or \
+            not all(isinstance(n, str) for n in src.include):
+        raise InvalidInputError("include", f"must be a list of demo names (strings), got {src.include!r}")
     _normalisation_flag(src.time_normalisation)
 
 

@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxhybrid._validate import as_finite_array, integer, positive, scalar
+from jaxhybrid._validate import as_finite_array, in_range, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.kinematics.chain import ChainKinematics, chain_frames, fk_jacobian
 
@@ -74,8 +74,9 @@ def make_ik_params(damping: float = 0.05, singular_threshold: float = 0.04) -> I
         >>> make_ik_params().damping.item()
         0.05000000074505806
     """
-    d = positive("damping", scalar("damping", damping), allow_zero=True)
-    e = positive("singular_threshold", scalar("singular_threshold", singular_threshold))
+    big = float(np.finfo(np.float32).max)  # the IK runs in float32: 1e300 would become inf
+    d = in_range("damping", scalar("damping", damping), 0.0, big)
+    e = in_range("singular_threshold", scalar("singular_threshold", singular_threshold), 0.0, big, low_open=True)
     return IKParams(jnp.asarray(d, dtype=float), jnp.asarray(e, dtype=float))
 
 

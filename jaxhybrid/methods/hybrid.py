@@ -34,7 +34,7 @@ from jaxhybrid.methods import axis_cone as _axis_cone
 from jaxhybrid.methods import costs as _costs
 from jaxhybrid.methods.axis_cone import AxisCone, ConeModel
 from jaxhybrid.primitives.dmp import AffineRollout, affine_rollout, apply_affine, endpoint_goal, make_dmp_params
-from jaxhybrid._validate import positive, scalar
+from jaxhybrid._validate import check_samples, is_tracer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.primitives.gmm import EMConfig, EMInfo
 from jaxhybrid.kinematics.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass_batch, make_ik_params
@@ -83,15 +83,26 @@ class HybridConfig:
     goal_angle_tolerance_deg: float = 0.5
     orientation_chart: str = "start"
 
-    def __post_init__(self):
-        if self.orientation_chart not in ORIENTATION_CHARTS:
+    def __post_init__(self):  # plain Python settings (static under jit): validated here, when built
+        n = self.num_components
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidInputError("num_components", f"must be a positive integer, got {n!r}")
+        object.__setattr__(self, "num_components", int(n))
+        if not isinstance(self.em, EMConfig):
+            raise InvalidInputError("config.em", f"must be an EMConfig, got {self.em!r} ({type(self.em).__name__})")
+        for name in ("ik_feedback", "cost_feedback", "exact_endpoint"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InvalidInputError(f"config.{name}", f"must be True or False, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        if not isinstance(self.orientation_chart, str) or self.orientation_chart not in ORIENTATION_CHARTS:
             raise InvalidInputError("config.orientation_chart", f"must be one of {ORIENTATION_CHARTS}, got "
                                                                 f"{self.orientation_chart!r}")
-        tol = positive("config.goal_tolerance", scalar("config.goal_tolerance", self.goal_tolerance))
-        object.__setattr__(self, "goal_tolerance", float(tol))
-        atol = positive("config.goal_angle_tolerance_deg",
-                        scalar("config.goal_angle_tolerance_deg", self.goal_angle_tolerance_deg))
-        object.__setattr__(self, "goal_angle_tolerance_deg", float(atol))
+        for name in ("goal_tolerance", "goal_angle_tolerance_deg"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)):
+                raise InvalidInputError(f"config.{name}", f"must be a number, got the string {value!r}")
+            if not is_tracer(value):
+                object.__setattr__(self, name, float(positive(f"config.{name}", scalar(f"config.{name}", value))))
 
 
 class HybridParams(NamedTuple):
@@ -318,16 +329,7 @@ def check_demo_arrays(demos, robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 def _check_demo_values(field_name: str, arr: np.ndarray, names: tuple) -> None:
     """NaN/inf, or a magnitude the working float dtype cannot hold (float32: 3.4e38), named by demo,
     row and column -- checked on the float64 input, before the cast would turn it into inf."""
-    limit = float(np.finfo(_default_dtype()).max)
-    for bad, what in ((~np.isfinite(arr), "a NaN/inf value"),
-                      (np.isfinite(arr) & (np.abs(arr) > limit), f"a value beyond the {np.dtype(_default_dtype()).name} "
-                                                                 f"range (|x| > {limit:.3g})")):
-        if bad.any():
-            idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            demo = f"demo {idx[0]}" + (f" ({names[idx[0]]!r})" if idx[0] < len(names) else "")
-            col = f", column {idx[2]}" if arr.ndim == 3 else ""
-            raise InvalidInputError(field_name, f"{demo} has {what} at row {idx[1]}{col} (value {arr[idx]:.6g}; "
-                                                f"{int(bad.sum())} such value(s) in all)")
+    check_samples(field_name, arr, names=names, dtype=_default_dtype())
 
 
 def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig = HybridConfig(),

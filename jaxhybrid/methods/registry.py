@@ -76,8 +76,11 @@ class MethodSettings:
                                  ("cmaes_sigma0", False)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v) \
-                    or v < 0 or (v == 0 and not allow_zero):
-                raise InvalidInputError(f"method.{name}", f"must be a {'non-negative' if allow_zero else 'positive'} number, got {v!r}")
+                    or v < 0 or (v == 0 and not allow_zero) or v > np.finfo(np.float32).max:  # traced as float32
+                raise InvalidInputError(f"method.{name}", f"must be a {'non-negative' if allow_zero else 'positive'} number "
+                                                          f"within float32 (<= 3.4e38), got {v!r}")
+        if not isinstance(self.branches, (bool, np.bool_)):
+            raise InvalidInputError("method.branches", f"must be true or false, got {self.branches!r}")
         if self.weighting not in ("paper", "pibb"):
             raise InvalidInputError("method.weighting", f"must be 'paper' or 'pibb', got {self.weighting!r}")
         if self.prior not in _PRIORS:

@@ -103,7 +103,8 @@ class EMConfig:
 
     def __post_init__(self):
         object.__setattr__(self, "max_iter", integer("max_iter", self.max_iter, minimum=1))
-        if not (isinstance(self.tol, (int, float, np.floating)) and math.isfinite(self.tol) and self.tol >= 0):
+        if isinstance(self.tol, bool) or not (isinstance(self.tol, (int, float, np.floating, np.integer))
+                                              and math.isfinite(self.tol) and self.tol >= 0):
             raise InvalidInputError("tol", f"must be a finite number >= 0, got {self.tol!r}")
 
 
