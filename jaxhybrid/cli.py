@@ -7,6 +7,8 @@
     jaxhybrid sweep [overrides]        traced hyper-parameters (c, gamma, sigma_eps, D floor, seeds, goals)
                                        swept as one batched, compiled call
     jaxhybrid collect FOLDER [...]     one table (CSV + markdown) and a figure from a multirun/sweep folder
+    jaxhybrid view RUN_FOLDER [...]    replay a finished run's executed motion (MuJoCo's viewer; without a
+                                       display: the run's video, rendered if it has none)
 
 Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
 :mod:`jaxhybrid.app.config`; a misspelt key gets the closest known one (``optimiser.c`` -> did you
@@ -17,6 +19,11 @@ log keeps them). Compiled functions are kept in JAX's persistent cache, by defau
 with the same folder (``hydra.run.dir=<folder>``) goes on from its last checkpoint; a sweep's job
 folders are named by a hash of the job's configuration, so re-running a sweep with the same
 ``hydra.sweep.dir`` skips its finished jobs and resumes the others. See docs/runtime.md.
+
+Presets of your own (``+experiment=NAME``, or another ``robot``/``task``/... file) are found in
+``./configs`` when the command starts in a folder that has one (the repository's checkout has the
+paper's experiments, evaluation sets and sweeps there: ``jaxhybrid run +experiment=paper_striking``);
+from anywhere else give the folder with ``--config-dir /path/to/configs``.
 
 This is the only module that reads configs; it builds objects and hands them to the library.
 """
@@ -39,11 +46,17 @@ DEFAULT_CACHE_DIR = "~/.cache/jaxhybrid/jax"
 CACHE_ENV = "JAXHYBRID_CACHE_DIR"
 #: Settings that change how a run is shown or cached, not its results: not in a job's folder hash.
 _NOT_HASHED = ("hydra", "quiet", "compile_cache")
-COMMANDS = ("run", "evaluate", "random-goals", "sweep", "collect")
+COMMANDS = ("run", "evaluate", "random-goals", "sweep", "collect", "view")
 #: Commands implemented in other modules: name -> (hydra config name or None, "module:function").
 #: A hydra command's function is ``body(cfg: dict, out_dir: str, progress) -> dict``; a plain one
 #: (config name None) is ``main(argv: list[str]) -> int`` and parses its own arguments.
-PLUGINS = {"sweep": ("sweep", "jaxhybrid.cli:sweep_command"), "collect": (None, "jaxhybrid.app.collect:main")}
+PLUGINS = {"sweep": ("sweep", "jaxhybrid.cli:sweep_command"), "collect": (None, "jaxhybrid.app.collect:main"),
+           "view": (None, "jaxhybrid.cli:view_main")}
+#: The folder of user presets looked for in the working directory (added to hydra's search path).
+LOCAL_CONFIGS = "configs"
+_CONFIG_DIR_FLAGS = ("--config-dir", "-cd")
+_VALUED_FLAGS = ("--config-dir", "-cd", "--config-path", "-cp", "--config-name", "-cn", "--experimental-rerun",
+                 "--cfg", "-c", "--package", "-p")
 
 
 def _resolve(path: str, root: str | None) -> str:
@@ -545,18 +558,134 @@ def _refuse_foreign_checkpoint(config_name: str, overrides) -> None:
     folder = next((Path(o.split("=", 1)[1]) for o in overrides if o.startswith("hydra.run.dir=")), None)
     if folder is None or not (folder / "checkpoint.npz").exists() or (folder / "metrics.json").exists():
         return
-    from hydra import compose, initialize_config_module
-    from omegaconf import OmegaConf
-
     from jaxhybrid.app import checkpoint
     from jaxhybrid.paper import experiment
 
-    keep = [o for o in overrides if not o.startswith(("hydra.", "-"))]
-    with initialize_config_module(config_module="jaxhybrid.configs", version_base="1.3"):
-        cfg = OmegaConf.to_container(compose(config_name, overrides=keep), resolve=True)
+    cfg = compose_config(config_name, overrides)
     if not (cfg["robot"]["name"] == "coman" and not cfg["robot"].get("path") and cfg["demos"]["kind"] == "teacher"):
         return
     checkpoint.load(folder / "checkpoint.npz", experiment.config_hash({k: cfg[k] for k in experiment.PAPER_KEYS}))
+
+
+def _flag_value(argv, flags) -> str | None:
+    """The value of a hydra flag (``--config-dir DIR`` or ``--config-dir=DIR``) in ``argv``, else None."""
+    for i, a in enumerate(argv):
+        for f in flags:
+            if a == f and i + 1 < len(argv):
+                return argv[i + 1]
+            if a.startswith(f + "="):
+                return a.split("=", 1)[1]
+    return None
+
+
+def _searchpath_override(folder) -> str:
+    quoted = str(Path(folder).resolve()).replace("\\", "\\\\").replace("'", "\\'")
+    return f"hydra.searchpath=['file://{quoted}']"
+
+
+def config_search_overrides(argv, cwd=None) -> list[str]:
+    """The override that adds ``./configs`` (of ``cwd``, default the working directory) to hydra's search path.
+
+    Empty when the folder does not exist, or when the command line already says where to look
+    (``--config-dir`` or a ``hydra.searchpath=`` override): those win.
+    """
+    if _flag_value(argv, _CONFIG_DIR_FLAGS) is not None or any(a.startswith("hydra.searchpath=") for a in argv):
+        return []
+    folder = Path(cwd or os.getcwd()) / LOCAL_CONFIGS
+    return [_searchpath_override(folder)] if folder.is_dir() else []
+
+
+def with_overrides(argv, extra) -> list[str]:
+    """``argv`` with the overrides ``extra`` put next to the given ones (argparse takes the overrides
+    as one run of positional arguments: ``run a=1 --cfg job b=2`` is refused), else at the end."""
+    argv, extra = list(argv), list(extra)
+    skip = False
+    for i, a in enumerate(argv):
+        if skip:
+            skip = False
+        elif a in _VALUED_FLAGS:
+            skip = True
+        elif not a.startswith("-"):
+            return argv[:i] + extra + argv[i:]
+    return argv + extra
+
+
+def _search_folders(argv, cwd=None) -> list[Path]:
+    """The config folders the command line adds to the package's: ``--config-dir``, else ``./configs``."""
+    given = _flag_value(argv, _CONFIG_DIR_FLAGS)
+    if given is not None:
+        return [Path(os.path.expanduser(given))]
+    for a in argv:  # hydra.searchpath=[file:///a,'file:///b'] (pkg:// entries hold no files to look at)
+        if a.startswith("hydra.searchpath="):
+            entries = a.split("=", 1)[1].strip().strip("[]").split(",")
+            return [Path(e.strip().strip("'\"")[len("file://"):]) for e in entries
+                    if e.strip().strip("'\"").startswith("file://")]
+    folder = Path(cwd or os.getcwd()) / LOCAL_CONFIGS
+    return [folder] if folder.is_dir() else []
+
+
+def _config_groups(argv, cwd=None) -> set:
+    """Names of the config groups (sub-folders) of the package's configs and of the added folders."""
+    from importlib import resources
+
+    groups = {p.name for p in resources.files("jaxhybrid.configs").iterdir() if p.is_dir() and p.name[0] not in "._"}
+    for folder in _search_folders(argv, cwd):
+        if folder.is_dir():
+            groups |= {p.name for p in folder.iterdir() if p.is_dir() and p.name[0] not in "._"}
+    return groups
+
+
+def compose_config(config_name: str, overrides=(), cwd=None) -> dict:
+    """The configuration a command would run with (hydra's compose API: no job, no output folder).
+
+    Reads the package's configs plus the folders :func:`config_search_overrides` adds (or
+    ``--config-dir``), applies ``overrides`` (hydra's own ``hydra.*`` settings and flags are left out),
+    and returns the resolved dict.
+    """
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    _register()
+    if config_name == "sweep":
+        from jaxhybrid.app import sweep
+
+        sweep.register()
+    argv = list(overrides)
+    keep, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        if a in _VALUED_FLAGS:
+            skip = True
+            continue
+        if a.startswith("-") or (a.startswith("hydra.") and not a.startswith("hydra.searchpath=")):
+            continue
+        keep.append(a)
+    given = _flag_value(argv, _CONFIG_DIR_FLAGS)
+    if given is not None:
+        keep.append(_searchpath_override(os.path.expanduser(given)))
+    else:
+        keep += config_search_overrides(argv, cwd)
+    with initialize_config_module(config_module="jaxhybrid.configs", version_base="1.3"):
+        return OmegaConf.to_container(compose(config_name, overrides=keep), resolve=True)
+
+
+def _check_presets(argv, cwd=None) -> None:
+    """``+experiment=NAME`` (or ``experiment=NAME``) naming no preset file: say where presets are looked for."""
+    for a in argv:
+        key, _, value = a.partition("=")
+        if key.lstrip("+~") != "experiment" or not value or key.startswith("~"):
+            continue
+        folders = _search_folders(argv, cwd)
+        if any((f / "experiment" / f"{value}.yaml").is_file() for f in folders):
+            continue
+        known = sorted({p.stem for f in folders for p in (f / "experiment").glob("*.yaml")})
+        where = ", ".join(str(f) for f in folders) or f"none (no ./{LOCAL_CONFIGS} here and no --config-dir)"
+        hint = f"; presets found: {', '.join(known)}" if known else ""
+        raise InvalidInputError("experiment", f"no preset {value!r} (experiment/{value}.yaml) in the config folders "
+                                              f"searched: {where}{hint}. Run from the repository's checkout (its "
+                                              f"configs/ folder) or give --config-dir /path/to/configs")
 
 
 def schema_keys() -> tuple[set, set]:
@@ -584,11 +713,11 @@ def schema_keys() -> tuple[set, set]:
     return keys, open_
 
 
-def check_override_keys(overrides) -> None:
+def check_override_keys(overrides, groups=()) -> None:
     """Refuse an override of an unknown setting, with the closest known names (difflib).
 
-    Hydra's own settings (``hydra.*``), config-group paths (``hydra/launcher=...``) and command
-    line flags are left to hydra.
+    Hydra's own settings (``hydra.*``), config-group paths (``hydra/launcher=...``), the names of
+    config ``groups`` that are no setting (``+experiment=...``) and command line flags are left to hydra.
 
     Raises:
         InvalidInputError: naming the unknown key, e.g. ``optimiser.c: unknown setting; did you mean optimizer.c?``.
@@ -602,7 +731,7 @@ def check_override_keys(overrides) -> None:
         key = o.split("=", 1)[0].lstrip("+~").strip()
         if not key or key.startswith("hydra") or "/" in key or "@" in key:
             continue
-        if key in keys or any(key.startswith(p + ".") for p in open_):
+        if key in keys or key in groups or any(key.startswith(p + ".") for p in open_):
             continue
         close = difflib.get_close_matches(key, sorted(keys), n=3, cutoff=0.6)
         if not close:
@@ -646,13 +775,19 @@ def main(argv=None) -> None:
         if config_name is None:
             raise SystemExit(fn(rest) or 0)
         bodies[command] = (config_name, fn)
+        if config_name == "sweep":
+            from jaxhybrid.app import sweep as sweep_module
+
+            sweep_module.register()  # the sweep schema (hydra's ConfigStore) before hydra composes
     config_name, body = bodies[command]
-    if config_name in ("run", "evaluate", "random_goals"):  # the run schema's commands
-        try:
-            check_override_keys(rest)
-        except InvalidInputError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            raise SystemExit(2) from None
+    rest = with_overrides(rest, config_search_overrides(rest))  # ./configs (the checkout's presets), unless told otherwise
+    try:
+        _check_presets(rest)
+        if config_name in ("run", "evaluate", "random_goals"):  # the run schema's commands
+            check_override_keys(rest, groups=_config_groups(rest))
+    except InvalidInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     _refuse_finished_run_dir(rest)
     if "-m" not in rest and "--multirun" not in rest:
         _claim_run_dir(rest)
