@@ -79,6 +79,23 @@ plugins:
 
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorials:
+      - Your robot: tutorials/your-robot.md
+      - Leave-one-out evaluation: tutorials/leave-one-out.md
+      - Sweeps on a cluster: sweeps.md
+  - Guides:
+      - Running the command line: runtime.md
+      - Full-pose tasks: orientation.md
+      - Rendering: rendering.md
+  - The paper reproduction: paper.md
+  - The method: method.md
+  - Results: results.md
+  - Benchmarks:
+      - benchmarks.md
+      - Compile time: compile.md
+      - GPU: gpu.md
+  - Reliability: reliability.md
   - API reference:
       - api/index.md
       - Primitives: api/primitives.md
