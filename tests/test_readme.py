@@ -38,3 +38,42 @@ def test_your_robot_example_runs(tmp_path, monkeypatch):
     assert float(namespace["res"].goal_error) < 1e-3 and float(namespace["other"].goal_error) < 1e-3
     assert (tmp_path / "pouring_policy.npz").is_file()
     assert namespace["scores"]["num_folds"] == 15
+
+
+def test_readme_is_a_short_users_page_without_issue_numbers():
+    text = README.read_text()
+    assert len(text.splitlines()) <= 200
+    assert not re.search(r"\bissues? ?#?\d+", text, re.I)
+    assert "<!-- methods-table -->" in text and "<!-- /methods-table -->" in text
+    table = text.split("<!-- methods-table -->")[1].split("<!-- /methods-table -->")[0]
+    for method in ("hybrid", "hybrid_residual", "theta0", "joint_prior", "joint_dmp0"):
+        assert f"`{method}`" in table
+    # every term of the methods table is defined before the table
+    before = text.split("<!-- methods-table -->")[0]
+    assert "**E_q**" in before and "**E_g**" in before
+
+
+def _nav_pages(node):
+    if isinstance(node, str):
+        yield node
+    elif isinstance(node, list):
+        for item in node:
+            yield from _nav_pages(item)
+    elif isinstance(node, dict):
+        for value in node.values():
+            yield from _nav_pages(value)
+
+
+def test_every_docs_page_named_in_mkdocs_yml_exists_and_has_no_issue_numbers():
+    import yaml
+
+    root = README.parent
+    config = yaml.safe_load((root / "mkdocs.yml").read_text())
+    pages = list(_nav_pages(config["nav"]))
+    assert "index.md" in pages and any(p.startswith("api/") for p in pages)
+    for page in pages:
+        path = root / config.get("docs_dir", "docs") / page
+        assert path.is_file(), page
+        assert not re.search(r"\bissues? ?#?\d+", path.read_text(), re.I), page
+    for relative in re.findall(r"\]\((docs/[^)#]+)", README.read_text()):
+        assert (root / relative).exists(), relative
