@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from jaxhybrid._files import atomic_write
-from jaxhybrid.errors import JaxHybridError
+from jaxhybrid.demos.readers import npz_arrays
+from jaxhybrid.errors import InvalidInputError, JaxHybridError
 
 FORMAT = 1
 META = "__meta__"
@@ -100,17 +100,24 @@ def load(path, cfg_hash: str | None) -> Checkpoint | None:
     path = Path(path)
     if not path.exists():
         return None
+    advice = "refusing to resume from it. Delete it to start over, or use a fresh run folder."
     try:
-        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as f:  # the file closed on any error
-            arrays = {k: np.array(f[k]) for k in f.files}
+        arrays = {k: np.array(v) for k, v in npz_arrays(path, "a jaxhybrid checkpoint (an npz archive)").items()}
+    except InvalidInputError as exc:  # missing, empty, a folder, truncated, not a zip, a pickled member: in words
+        raise CheckpointError(f"checkpoint {str(exc).split(': ', 1)[1]}; {advice}") from None
+    try:
+        if META not in arrays:
+            raise KeyError(f"no {META!r} record; the file has: {', '.join(sorted(arrays)) or 'nothing'}")
         meta = json.loads(str(arrays.pop(META)))
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise ValueError(f"unknown checkpoint format {meta.get('format') if isinstance(meta, dict) else meta!r}")
         stages, stored = meta["stages"], meta["config_hash"]
-    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        if not isinstance(stages, dict) or not isinstance(stored, str):
+            raise TypeError(f"'stages' must be a mapping and 'config_hash' a string, got {type(stages).__name__} and "
+                            f"{type(stored).__name__}")
+    except (ValueError, KeyError, TypeError) as exc:
         raise CheckpointError(f"checkpoint {path} is damaged or not a jaxhybrid checkpoint ({type(exc).__name__}: "
-                              f"{exc}); refusing to resume from it. Delete it to start over, or use a fresh "
-                              "run folder.") from None
+                              f"{exc}); {advice}") from None
     if cfg_hash is not None and stored != cfg_hash:
         raise CheckpointError(f"checkpoint {path} was written for another configuration (hash {stored}, this run's "
                               f"is {cfg_hash}); refusing to resume from it. Run with that configuration (kept in "

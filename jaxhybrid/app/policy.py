@@ -38,6 +38,7 @@ from jaxhybrid.kinematics import nullspace as _ns
 from jaxhybrid.methods.axis_cone import AxisCone, ConeModel
 from jaxhybrid._files import atomic_write
 from jaxhybrid.demos.demonstrations import DUPLICATE_RTOL, find_duplicate_demos
+from jaxhybrid.demos.readers import npz_arrays
 from jaxhybrid.errors import DataWarning, GoalNotReachedWarning, InvalidInputError, JaxHybridError, UnknownNameError
 from jaxhybrid.primitives.gmm import EMConfig
 
@@ -457,17 +458,21 @@ class HybridPolicy:
         rebuilds its kinematics from the saved arrays.
         """
         path = Path(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as exc:
-            raise InvalidInputError("path", f"cannot read {path} as a jaxhybrid policy ({exc})") from None
-        with data:
-            arrays = {k: data[k] for k in data.files}
+        # missing, empty, a folder, truncated, not a zip, a damaged or pickled array: refused naming the file
+        arrays = npz_arrays(path, "a jaxhybrid policy file (an npz archive)")
         if "__header__" not in arrays:
             raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (no header)")
-        header = json.loads(arrays.pop("__header__").tobytes().decode())
-        if header.get("format") != FORMAT:
-            raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (format {header.get('format')!r})")
+        try:
+            header = json.loads(np.asarray(arrays.pop("__header__")).tobytes().decode())
+        except (ValueError, AttributeError) as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+            raise InvalidInputError("path", f"{path}: the policy header is damaged ({exc}); refit and save again") from None
+        if not isinstance(header, dict) or header.get("format") != FORMAT:
+            raise InvalidInputError("path", f"{path} is not a jaxhybrid policy file (format "
+                                            f"{header.get('format') if isinstance(header, dict) else header!r})")
+        bad = [k for k, kind in _HEADER_FIELDS.items() if not isinstance(header.get(k), kind)]
+        if bad and header.get("version") == FORMAT_VERSION:
+            raise InvalidInputError("path", f"{path}: the policy header lacks or garbles {', '.join(bad)} (the file is "
+                                            "damaged); refit and save again")
         _check_saved_arrays(path, arrays)
         if header.get("version") != FORMAT_VERSION:
             raise JaxHybridError(f"{path}: policy file version {header.get('version')} is not supported by this "
@@ -518,6 +523,10 @@ class HybridPolicy:
         return cls(model=model, kin=kin, robot=robot, nullspace=nspace, params=params, config=config,
                    settings=_methods.MethodSettings(**header["settings"]), kinematics=kinematics,
                    info=header["info"], nullspace_spec=ns, cone=cone)
+
+
+_HEADER_FIELDS = {"config": dict, "shapes": dict, "settings": dict, "nullspace": dict, "kin_static": dict,
+                  "kinematics": str, "info": dict}  # what load reads from a policy file's header
 
 
 def _check_saved_arrays(path, arrays: dict) -> None:

@@ -201,17 +201,16 @@ def load_npz(path, num_steps: int | None = None) -> Demonstrations:
     Raises:
         InvalidInputError: ``path`` unreadable or missing keys; bad content as in :func:`make_demonstrations`.
     """
+    data = _readers.npz_arrays(path, "an npz file of demonstrations")
     try:
-        with open(path, "rb") as fh:  # our own handle: closed even when numpy fails half-way (damaged zip)
-            archive = np.load(fh, allow_pickle=False)
-            if not hasattr(archive, "files"):
-                raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
-            with archive:
-                data = {k: archive[k] for k in archive.files}  # read everything while the file is open
-    except InvalidInputError:
-        raise
-    except Exception as exc:  # OSError, BadZipFile, EOFError, ValueError (pickled object arrays refused)
-        raise InvalidInputError("path", f"cannot read {path} as npz ({exc})") from None
+        return _demos_of_npz(data, path, num_steps)
+    except InvalidInputError as exc:  # the content is wrong: say which file
+        if str(path) in str(exc):
+            raise
+        raise InvalidInputError(exc.field, f"{path}: {str(exc).split(': ', 1)[1]}") from None
+
+
+def _demos_of_npz(data: dict, path, num_steps) -> Demonstrations:
     keys = set(data)
     if {"time", "cartesian", "joints"} <= keys:
         names = [str(n) for n in data["names"]] if "names" in keys else None

@@ -39,6 +39,8 @@ from __future__ import annotations
 import fnmatch
 import glob as _glob
 import re
+import zipfile
+import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -406,21 +408,52 @@ def read_csv_table(field_name: str, path: Path) -> tuple[list[str], np.ndarray]:
     import csv
 
     try:
-        with open(path, newline="") as fh:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
             header = [h.strip() for h in next(csv.reader(fh))]
-    except (OSError, StopIteration, UnicodeDecodeError, csv.Error) as exc:
-        raise InvalidInputError(field_name, f"cannot read a header row from {path} ({exc!r})") from None
+    except StopIteration:
+        raise InvalidInputError(field_name, f"{path}: the file is empty (no header row)") from None
+    except IsADirectoryError:
+        raise InvalidInputError(field_name, f"{path}: is a directory, not a CSV file") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(field_name, f"{path}: is not a UTF-8 text (CSV) file (byte {exc.object[exc.start]:#04x} "
+                                            f"at offset {exc.start}: binary data, or a file renamed .csv?)") from None
+    except (OSError, csv.Error) as exc:
+        raise InvalidInputError(field_name, f"{path}: cannot read a header row ({type(exc).__name__}: {exc})") from None
+    if any("\x00" in h for h in header):
+        raise InvalidInputError(field_name, f"{path}: is not a text (CSV) file (NUL bytes in the first row)")
     if not header or any(h == "" for h in header):
         raise InvalidInputError(field_name, f"{path}: empty column name in header {header}")
     try:
-        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
     except (ValueError, UnicodeDecodeError) as exc:
-        raise InvalidInputError(field_name, f"{path}: {exc}") from None
+        raise InvalidInputError(field_name, f"{path}: {_csv_row_problem(path, len(header)) or exc}") from None
     if rows.shape[0] == 0:
         raise InvalidInputError(field_name, f"{path}: no data rows")
     if rows.shape[1] != len(header):
         raise InvalidInputError(field_name, f"{path}: {rows.shape[1]} values per row but {len(header)} header names")
     return header, rows
+
+
+def _csv_row_problem(path: Path, width: int) -> str | None:
+    """The first data row of ``path`` that is not ``width`` numbers, in words (file line numbers), or None."""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            for line, row in enumerate(csv.reader(fh), start=1):
+                if line == 1 or not row or all(not c.strip() for c in row):
+                    continue
+                if len(row) != width:
+                    return (f"line {line} has {len(row)} value(s) but the header names {width} columns (a truncated "
+                            "or hand-edited file?)")
+                for col, cell in enumerate(row):
+                    try:
+                        float(cell)
+                    except ValueError:
+                        return f"line {line}, column {col + 1}: {cell.strip()!r} is not a number"
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        return f"cannot be read as UTF-8 text ({type(exc).__name__}: {exc})"
+    return None
 
 
 def split_top_level(text: str) -> list[str]:
@@ -529,19 +562,86 @@ def read_csv(paths: list[Path], keys: dict, want_cartesian: bool, need_time: boo
     return demos
 
 
+# npz archives (demos, and the policy and checkpoint files of jaxhybrid.app) ----------------------
+
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip archive (an npz), or an empty one
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def _sniff_npz(field_name: str, path: Path, what: str) -> None:
+    """Refuse, in words, a file that cannot be ``what`` (an npz archive): missing, a folder, empty, a
+    single ``.npy`` array, or no zip signature (text, HDF5, random bytes) -- before NumPy would try it as a pickle."""
+    if path.is_dir():
+        raise InvalidInputError(field_name, f"{path}: is a directory, not {what}")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except FileNotFoundError:
+        raise InvalidInputError(field_name, f"{path}: no such file") from None
+    except OSError as exc:
+        raise InvalidInputError(field_name, f"{path}: cannot be opened ({exc.strerror or exc})") from None
+    if not head:
+        raise InvalidInputError(field_name, f"{path}: the file is empty (0 bytes), not {what}")
+    if head.startswith(_NPY_MAGIC):
+        raise InvalidInputError(field_name, f"{path}: holds a single array (.npy format), not {what}")
+    if not head.startswith(_ZIP_MAGIC):
+        kind = "an HDF5 file" if head.startswith(b"\x89HDF") else \
+            "text" if all(32 <= b < 127 or b in (9, 10, 13) for b in head) else "unknown binary data"
+        raise InvalidInputError(field_name, f"{path}: is not {what} (an npz file is a zip archive; this one starts "
+                                            f"with {head!r}: {kind})")
+
+
+def npz_member_problem(path: Path, name: str, exc: Exception) -> str:
+    """Why array ``name`` of the npz archive ``path`` could not be read, in words (for a message)."""
+    text = str(exc)
+    if isinstance(exc, ValueError) and "allow_pickle" in text:
+        return (f"{path}: array {name!r} holds Python objects (a pickle), which are never loaded from a file; "
+                "store numeric arrays")
+    if isinstance(exc, (zipfile.BadZipFile, zlib.error, EOFError)) or "CRC" in text:
+        return f"{path}: array {name!r} is damaged ({text}): the file is truncated or corrupted"
+    return f"{path}: array {name!r} cannot be read ({type(exc).__name__}: {text})"
+
+
+@contextmanager
+def open_npz(path, what: str = "an npz archive", field_name: str = "path"):
+    """The open ``np.load(path, allow_pickle=False)`` archive; every way the file can be wrong (missing,
+    empty, a folder, truncated, not a zip, a single array) raises :class:`InvalidInputError` naming the file."""
+    path = Path(path)
+    _sniff_npz(field_name, path, what)
+    fh = open(path, "rb")  # our own handle: closed even when NumPy fails half-way (damaged zip)
+    try:
+        try:
+            data = np.load(fh, allow_pickle=False)
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as exc:
+            raise InvalidInputError(field_name, f"{path}: cannot be read as {what}: the zip archive is damaged "
+                                                f"({type(exc).__name__}: {exc}); the file is truncated or corrupted") from None
+        with data:
+            yield data
+    finally:
+        fh.close()
+
+
+def npz_arrays(path, what: str = "an npz archive", field_name: str = "path") -> dict:
+    """Every array of the npz archive ``path`` (``allow_pickle=False``); a damaged or pickled member is
+    refused naming the file and the array."""
+    path = Path(path)
+    out = {}
+    with open_npz(path, what, field_name) as data:
+        for name in data.files:
+            try:
+                out[name] = data[name]
+            except Exception as exc:  # BadZipFile (CRC), zlib.error, ValueError (pickled object array), EOFError
+                raise InvalidInputError(field_name, npz_member_problem(path, name, exc)) from None
+    return out
+
+
 # npz -------------------------------------------------------------------------------------------
 
 
 def read_npz(path: Path, keys: dict, want_cartesian: bool, need_time: bool,
              flag_keys: dict | None = None) -> list[RawDemo]:
     """Read an npz file: stacked arrays (M, N, ...) or per-demo arrays ``<key>_<i>``."""
-    try:
-        data = np.load(path, allow_pickle=False)
-    except Exception as exc:
-        raise InvalidInputError("path", f"cannot read {path} as npz (damaged or not an npz file: {exc})") from None
-    if not hasattr(data, "files"):
-        raise InvalidInputError("path", f"{path} holds a single array, not an npz archive")
-    with data:
+    with open_npz(path) as data:
         return _read_npz_open(data, path, keys, want_cartesian, need_time, flag_keys)
 
 
@@ -553,7 +653,7 @@ def _read_npz_open(data, path: Path, keys: dict, want_cartesian: bool, need_time
         try:
             return data[name]
         except Exception as exc:
-            raise InvalidInputError(field_name, f"{path}: array {name!r} cannot be read (damaged file? {exc})") from None
+            raise InvalidInputError(field_name, npz_member_problem(path, name, exc)) from None
 
     specs = {}
     for fname in ("time", "joints", "cartesian"):
