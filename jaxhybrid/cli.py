@@ -742,6 +742,227 @@ def check_override_keys(overrides, groups=()) -> None:
         raise InvalidInputError(key, f"unknown setting (override {o!r}){hint}")
 
 
+# ------------------------------------------------------------------ jaxhybrid view
+
+
+def _has_display() -> bool:
+    """Whether a window can open: a display server on Linux (``$DISPLAY``/``$WAYLAND_DISPLAY``); elsewhere assumed."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def _run_settings(folder: Path) -> dict | None:
+    """The settings a run folder was made with: ``metrics.json``'s, else hydra's ``.hydra/config.yaml``."""
+    import json
+
+    metrics = folder / "metrics.json"
+    if metrics.is_file():
+        try:
+            settings = json.loads(metrics.read_text()).get("settings")
+        except (OSError, ValueError):
+            settings = None
+        if isinstance(settings, dict) and "robot" in settings:
+            return settings
+    config = folder / ".hydra" / "config.yaml"
+    if config.is_file():
+        from omegaconf import OmegaConf
+
+        return OmegaConf.to_container(OmegaConf.load(config), resolve=False)
+    return None
+
+
+def _run_robot(folder: Path, settings: dict):
+    """The run's robot, its model file found from the folder the run started in when given relatively."""
+    import copy
+
+    cfg = copy.deepcopy(settings)
+    rc = cfg["robot"]
+    hydra_yaml = folder / ".hydra" / "hydra.yaml"
+    started_in = None
+    if hydra_yaml.is_file():
+        from omegaconf import OmegaConf
+
+        started_in = OmegaConf.select(OmegaConf.load(hydra_yaml), "hydra.runtime.cwd")
+    if started_in and rc.get("path") not in (None, "", "???"):
+        root = rc.get("data_root")
+        if root and not Path(os.path.expanduser(root)).is_absolute():
+            rc["data_root"] = str(Path(started_in) / root)
+        elif not root and not Path(os.path.expanduser(rc["path"])).is_absolute():
+            rc["path"] = str(Path(started_in) / rc["path"])
+    return make_robot(cfg)
+
+
+def _replay(robot, q: np.ndarray, dt: float, goal=None, *, loop: bool = True) -> None:
+    """Play the joint trajectory ``q`` (N, D) in real time in MuJoCo's interactive viewer (until it is closed)."""
+    import time
+
+    import mujoco
+    import mujoco.viewer
+
+    m = robot.model
+    d = mujoco.MjData(m)
+    qpos = np.stack([robot.full_qpos(qk) for qk in q])
+    with mujoco.viewer.launch_passive(m, d) as viewer:
+        if goal is not None:
+            with viewer.lock():
+                viewer.user_scn.ngeom = 1
+                mujoco.mjv_initGeom(viewer.user_scn.geoms[0], int(mujoco.mjtGeom.mjGEOM_SPHERE), np.array([0.02, 0, 0]),
+                                    np.asarray(goal, float), np.eye(3).ravel(), np.array([1.0, 0.8, 0.0, 1.0], np.float32))
+        n = 0
+        while viewer.is_running():
+            t0 = time.perf_counter()
+            with viewer.lock():
+                d.qpos[:] = qpos[n]
+                mujoco.mj_forward(m, d)
+            viewer.sync()
+            n += 1
+            if n == len(qpos):
+                if not loop:
+                    break
+                n = 0
+                time.sleep(1.0)  # a pause between repeats
+            time.sleep(max(0.0, dt - (time.perf_counter() - t0)))
+
+
+def view_run(folder, *, method: str | None = None, goal: int = 0, viewer: bool | None = None,
+             render: bool = False, loop: bool = True, say=print) -> Path | None:
+    """Show the executed motion of the finished run in ``folder``.
+
+    With a display (and ``viewer`` not False) the motion of ``method`` towards goal ``goal`` is replayed
+    in MuJoCo's interactive viewer. Without one, the run's video is named (``say``) and returned; a run
+    without a video (or ``render=True``) gets one rendered into the folder
+    (``view_<method>_goal<g>.mp4``, :func:`jaxhybrid.app.render.render_motion`).
+
+    Args:
+        folder: a run folder of ``jaxhybrid run`` (``trajectories.npz``, or a video).
+        method: the method to show (default ``hybrid`` when the run has it, else its first method).
+        goal: index of the goal.
+        viewer: True: the viewer or an error; False: never the viewer; None: the viewer where a display exists.
+        render: render a video of this method and goal even when the run has one.
+        loop: the viewer repeats the motion until its window is closed.
+
+    Returns:
+        The video shown, or None after the interactive viewer.
+
+    Raises:
+        InvalidInputError: ``RUN_FOLDER`` holds no run, or ``method``/``goal`` are not in it, or there is
+            nothing to show here (no display, no video, no offscreen OpenGL to render one).
+    """
+    folder = Path(os.path.expanduser(str(folder)))
+    if not folder.is_dir():
+        raise InvalidInputError("RUN_FOLDER", f"{folder} is not a folder")
+    traj_path = folder / "trajectories.npz"
+    marks = ("trajectories.npz", "metrics.json", "checkpoint.npz", ".hydra/config.yaml")
+    if not any((folder / m).is_file() for m in marks):
+        inside = sorted({p.parent for m in marks[:2] for p in folder.glob(f"*/{m}")})
+        hint = f"; runs inside it: {', '.join(str(p) for p in inside[:5])}{' ...' if len(inside) > 5 else ''}" \
+            if inside else ""
+        raise InvalidInputError("RUN_FOLDER", f"{folder} holds no jaxhybrid run (none of {', '.join(marks)}){hint}")
+    videos = [v for pattern in ("*.mp4", "*/*.mp4") for v in sorted(folder.glob(pattern))] or \
+        [v for pattern in ("*.gif", "*/*.gif") for v in sorted(folder.glob(pattern))]
+    if not traj_path.is_file() and not videos:
+        if (folder / "checkpoint.npz").is_file() and not (folder / "metrics.json").is_file():
+            why = ("it holds an unfinished run (a checkpoint, no results): finish it with the same command and "
+                   f"hydra.run.dir={folder}")
+        else:
+            why = "no trajectories.npz and no video"
+        raise InvalidInputError("RUN_FOLDER", f"{folder} holds no motion to view: {why}")
+    motions, dt, goal_xyz = {}, None, None
+    if traj_path.is_file():
+        with np.load(traj_path) as f:
+            arrays = {k: f[k] for k in f.files}
+        methods = [k[:-2] for k in arrays if k.endswith("/q")]
+        if not methods:
+            raise InvalidInputError("RUN_FOLDER", f"{traj_path} holds no executed motion (no '<method>/q' array)")
+        method = method or ("hybrid" if "hybrid" in methods else methods[0])
+        if method not in methods:
+            raise InvalidInputError("method", f"{method!r} is not in this run; it has {', '.join(methods)}")
+        num_goals = arrays[f"{method}/q"].shape[0]
+        if isinstance(goal, bool) or not isinstance(goal, (int, np.integer)) or not 0 <= goal < num_goals:
+            raise InvalidInputError("goal", f"must be a goal index in 0..{num_goals - 1}, got {goal!r}")
+        motions = {method: arrays[f"{method}/q"][goal], **{m: arrays[f"{m}/q"][goal] for m in methods if m != method}}
+        t = np.asarray(arrays["time_s"], float)
+        dt = float(t[1] - t[0]) if t.size > 1 else 0.01
+        goal_xyz = np.asarray(arrays["goals"], float)[goal] if "goals" in arrays else None
+    elif method is not None or viewer:
+        raise InvalidInputError("RUN_FOLDER", f"{folder} holds videos but no trajectories.npz: nothing to replay "
+                                              f"(the videos: {', '.join(str(v) for v in videos)})")
+    want_viewer = _has_display() if viewer is None else bool(viewer)
+    if viewer and not _has_display():
+        raise InvalidInputError("viewer", "no display here ($DISPLAY is not set); leave out --viewer to get the video")
+    robot = None
+    if motions:
+        settings = _run_settings(folder)
+        if settings is None:
+            raise InvalidInputError("RUN_FOLDER", f"{folder} does not say which robot ran (no metrics.json settings "
+                                                  "and no .hydra/config.yaml)")
+        robot = _run_robot(folder, settings)
+    if want_viewer and motions:
+        try:
+            say(f"[view] {method}, goal {goal}: {len(motions[method])} samples in MuJoCo's viewer (close it to end)")
+            _replay(robot, motions[method], dt, goal_xyz, loop=loop)
+            return None
+        except Exception as exc:  # a viewer that cannot open (e.g. no mjpython on macOS): the video instead
+            if viewer:
+                raise
+            say(f"[view] the viewer did not open ({type(exc).__name__}: {exc}); showing the video instead")
+    own = folder / f"view_{method}_goal{goal}.mp4"  # rendered by an earlier view
+    made = [v for v in videos if not v.name.startswith("view_")]  # the run's own
+    wanted = [own] if motions and own.is_file() else [v for v in made if f"goal{goal}" in v.as_posix()]
+    if not wanted and (len(made) == 1 or not motions):
+        wanted = made
+    if wanted and not render:
+        for v in wanted:
+            say(f"[view] no display: the run's video is {v}")
+        return wanted[0]
+    if not motions:
+        raise InvalidInputError("RUN_FOLDER", f"{folder} holds no trajectories.npz: nothing to render")
+    from jaxhybrid.app import render as render_
+
+    name = f"view_{method}_goal{goal}"
+    res = render_.render_motion(folder, robot, motions, dt, goal_xyz, name=name,
+                                settings=render_.RenderSettings(outputs=("mp4",)))
+    if not res.available:
+        raise InvalidInputError("RUN_FOLDER", f"no display and no video in {folder}, and none can be rendered here "
+                                              f"({res.reason}); the executed joints are in {traj_path} and "
+                                              f"{folder / 'trajectories'}/*.csv")
+    say(f"[view] no display: rendered {res.files['mp4']} ({res.num_frames} frames, {method} opaque, "
+        f"{', '.join(m for m in motions if m != method) or 'no other method'} translucent)")
+    return res.files["mp4"]
+
+
+def view_main(argv) -> int:
+    """``jaxhybrid view RUN_FOLDER [--method NAME] [--goal G] [--no-viewer | --viewer] [--render] [--once]``."""
+    import argparse
+    import warnings
+
+    ap = argparse.ArgumentParser(prog="jaxhybrid view", description=(
+        "Replay the executed motion of a finished run in MuJoCo's viewer where a display exists; "
+        "otherwise name the run's video, or render one into the run folder."))
+    ap.add_argument("run_folder", metavar="RUN_FOLDER", help="a folder written by jaxhybrid run")
+    ap.add_argument("--method", default=None, help="the method to show (default: hybrid, else the run's first)")
+    ap.add_argument("--goal", type=int, default=0, help="index of the goal (default 0)")
+    group = ap.add_mutually_exclusive_group()
+    group.add_argument("--no-viewer", dest="viewer", action="store_false", default=None,
+                       help="never open the viewer: the video (rendered if the run has none)")
+    group.add_argument("--viewer", dest="viewer", action="store_true", help="the viewer or an error")
+    ap.add_argument("--render", action="store_true", help="render this method and goal even when the run has a video")
+    ap.add_argument("--once", action="store_true", help="play the motion once, then close the viewer")
+    args = ap.parse_args(argv)
+    try:
+        from jaxhybrid.app.render import RenderWarning
+
+        with warnings.catch_warnings():  # the reason is in the error below
+            warnings.simplefilter("ignore", RenderWarning)
+            view_run(args.run_folder, method=args.method, goal=args.goal, viewer=args.viewer, render=args.render,
+                     loop=not args.once)
+    except JaxHybridError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv=None) -> None:
     """Entry point of the ``jaxhybrid`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
