@@ -47,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import re
 import warnings
 from collections.abc import Mapping
 from contextlib import ExitStack
@@ -308,7 +309,14 @@ def load_csv(paths, num_steps: int | None = None, *, time_column: str = "t", joi
                 raise
             raise InvalidInputError(f"paths[{i}]", str(exc)) from None
         times.append(raw.time), carts.append(raw.cartesian), joints.append(raw.joints)
-    return make_demonstrations(times, carts, joints, num_steps, names=[Path(p).stem for p in paths])
+    try:
+        return make_demonstrations(times, carts, joints, num_steps, names=[Path(p).stem for p in paths])
+    except InvalidInputError as exc:  # bad values of demo i: name its file (field paths[i])
+        found = re.search(r"\[(\d+)\]$", exc.field)
+        if found is None:
+            raise
+        i = int(found.group(1))
+        raise InvalidInputError(f"paths[{i}]", f"{paths[i]}: {str(exc).split(': ', 1)[1]}") from None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -157,19 +157,90 @@ def _scratch_data(m: mujoco.MjModel) -> mujoco.MjData:
 
 
 def _compile(source: str | Path) -> mujoco.MjModel:
+    if not isinstance(source, (str, Path)):
+        raise InvalidInputError("source", f"must be a model file path or an XML string, got {source!r} "
+                                          f"({type(source).__name__})")
     is_xml = isinstance(source, str) and source.lstrip().startswith("<")
+    where = "XML string" if is_xml else repr(str(source))
     try:
         if is_xml:
             return mujoco.MjModel.from_xml_string(source)
-        path = Path(source)
+        path = Path(source).expanduser()
+        if path.is_dir():
+            raise ModelError(f"model file {str(path)!r} is a directory; name the MJCF or URDF file inside it")
         if not path.is_file():
             raise ModelError(f"model file {str(path)!r} does not exist")
         return mujoco.MjModel.from_xml_path(str(path))
     except ModelError:
         raise
     except Exception as exc:  # mujoco raises ValueError / FatalError with the compiler's message
-        where = "XML string" if is_xml else repr(str(source))
+        model = _compile_without_missing_assets(source, is_xml, where, exc)
+        if model is not None:
+            return model
         raise ModelError(f"MuJoCo could not compile the {where}: {exc}") from None
+
+
+_GEOM_STAND_IN = 0.005  # m, radius of the sphere that stands in for a geom whose mesh file is missing
+
+
+def _asset_path(spec, file: str, folder: str) -> Path:
+    """Where MuJoCo looks for an asset ``file`` of ``spec`` (the model's folder, then ``meshdir``/``texturedir``)."""
+    name = Path(file).name if spec.strippath else file
+    if Path(name).is_absolute():
+        return Path(name)
+    base = Path(folder) if Path(folder).is_absolute() else Path(spec.modelfiledir or ".") / folder
+    return base / name
+
+
+def _compile_without_missing_assets(source, is_xml: bool, where: str, error: Exception) -> mujoco.MjModel | None:
+    """A kinematics-only compile of a model whose mesh, texture, height-field or skin files are missing.
+
+    The geoms of a missing mesh or height field become small spheres of the same body (no contact, a tiny
+    mass), the missing textures and skins are left out; bodies, joints, sites and their frames are
+    unchanged. Warns naming the missing files. ``None`` when no asset file is missing (another error).
+    """
+    try:
+        spec = mujoco.MjSpec.from_string(source) if is_xml else mujoco.MjSpec.from_file(str(Path(source).expanduser()))
+    except Exception:  # the XML itself is broken: the first error says it
+        return None
+    known = set(dict(spec.assets)) if hasattr(spec, "assets") else set()
+
+    def missing(file: str, folder: str) -> bool:
+        return bool(file) and file not in known and not _asset_path(spec, file, folder).is_file()
+
+    gone: list[str] = []
+    lost_meshes = {m.name: m for m in spec.meshes if missing(m.file, spec.meshdir)}
+    lost_fields = {h.name: h for h in spec.hfields if missing(h.file, spec.meshdir)}
+    lost_textures = {t.name: t for t in spec.textures
+                     if missing(t.file, spec.texturedir) or any(missing(f, spec.texturedir) for f in t.cubefiles)}
+    lost_skins = [k for k in spec.skins if missing(k.file, spec.meshdir)]
+    if not (lost_meshes or lost_fields or lost_textures or lost_skins):
+        return None
+    for g in spec.geoms:
+        if g.meshname in lost_meshes or g.hfieldname in lost_fields:
+            g.type, g.size, g.meshname, g.hfieldname = mujoco.mjtGeom.mjGEOM_SPHERE, [_GEOM_STAND_IN, 0, 0], "", ""
+            g.contype = g.conaffinity = 0
+    for mat in spec.materials:
+        mat.textures = ["" if t in lost_textures else t for t in mat.textures]
+    for kind, lost, folder in (("mesh", lost_meshes, spec.meshdir), ("height field", lost_fields, spec.meshdir),
+                               ("texture", lost_textures, spec.texturedir)):
+        for name, asset in lost.items():
+            files = [asset.file] if asset.file else [f for f in asset.cubefiles if f]
+            gone.extend(f"{kind} {str(_asset_path(spec, f, folder))!r}" for f in files if missing(f, folder))
+            spec.delete(asset)
+    for skin in lost_skins:
+        gone.append(f"skin {str(_asset_path(spec, skin.file, spec.meshdir))!r}")
+        spec.delete(skin)
+    try:
+        model = spec.compile()
+    except Exception as exc:
+        raise ModelError(f"MuJoCo could not compile the {where} even without its {len(gone)} missing asset file(s) "
+                         f"({error}): {exc}") from None
+    shown = ", ".join(gone[:5]) + (f" and {len(gone) - 5} more" if len(gone) > 5 else "")
+    warnings.warn(f"{where}: {len(gone)} asset file(s) not found ({shown}); loaded for kinematics only: bodies, joints "
+                  f"and sites are as in the file, the geoms of a missing mesh are {_GEOM_STAND_IN * 1000:g} mm spheres "
+                  "without contact (no collision or visual shape, their inertia differs)", ModelWarning, stacklevel=4)
+    return model
 
 
 def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
@@ -213,6 +284,30 @@ def _resolve_ee(m: mujoco.MjModel, ee: str, where: str = "the model") -> tuple[s
         return "body", bid, bid
     valid = [f"site:{s}" for s in sites if s] + [f"body:{b}" for b in bodies[1:] if b]
     raise UnknownNameError("end-effector (site or body)", ee, valid or ["(no sites or bodies)"], where)
+
+
+def _fused_urdf_link(source, name: str) -> str | None:
+    """Why a ``<link>`` of a URDF is no body of the compiled model (MuJoCo fuses a link hanging on a fixed
+    joint into its parent), and how to keep it; ``None`` when ``source`` is no URDF with that link."""
+    try:
+        if isinstance(source, str) and source.lstrip().startswith("<"):
+            root = ET.fromstring(source)
+        else:
+            root = ET.parse(str(Path(source).expanduser())).getroot()
+    except (ET.ParseError, OSError, ValueError):
+        return None
+    if root.tag != "robot" or name not in {link.get("name") for link in root.iter("link")}:
+        return None
+    joint, kind, parent = None, None, None
+    for j in root.iter("joint"):
+        child, up = j.find("child"), j.find("parent")
+        if child is not None and child.get("link") == name:
+            joint, kind, parent = j.get("name"), j.get("type"), None if up is None else up.get("link")
+    how = (f"through the fixed joint {joint!r} into its parent link {parent!r}" if kind == "fixed" and parent
+           else "into its parent (a link without a moving joint)")
+    return (f"{name!r} is a <link> of the URDF that MuJoCo merged {how} when it compiled the model (fusestatic). To "
+            "keep the frame, add <mujoco><compiler fusestatic=\"false\"/></mujoco> inside <robot>; or use the parent "
+            "link as ee (its origin, not the fixed joint's offset)")
 
 
 def _path_joints(m: mujoco.MjModel, body: int) -> list[int]:
@@ -266,9 +361,17 @@ def load_robot(
         >>> robot.joint_names, robot.num_dofs
         (('j',), 1)
     """
+    if not isinstance(ee, str) or not ee:
+        raise InvalidInputError("ee", f"must be the name of a site or body (a string), got {ee!r}")
     m = _compile(source)
     where = _source_name(source)
-    ee_kind, ee_id, ee_body = _resolve_ee(m, ee, where)
+    try:
+        ee_kind, ee_id, ee_body = _resolve_ee(m, ee, where)
+    except UnknownNameError as exc:
+        fused = _fused_urdf_link(source, ee.split(":", 1)[1] if ee.startswith(("site:", "body:")) else ee)
+        if fused:
+            exc.args = (f"{exc.args[0]}. {fused}",)
+        raise
     all_joints = _names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)
     path = _path_joints(m, ee_body)
     for j in path:

@@ -76,7 +76,7 @@ class MethodSettings:
                                  ("cmaes_sigma0", False)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v) \
-                    or v < 0 or (v == 0 and not allow_zero) or v > np.finfo(np.float32).max:  # traced as float32
+                    or v < 0 or (v == 0 and not allow_zero) or v > float(np.finfo(np.float32).max):  # traced as float32
                 raise InvalidInputError(f"method.{name}", f"must be a {'non-negative' if allow_zero else 'positive'} number "
                                                           f"within float32 (<= 3.4e38), got {v!r}")
         if not isinstance(self.branches, (bool, np.bool_)):
