@@ -381,3 +381,28 @@ def test_a_menagerie_model_without_its_meshes_keeps_its_kinematics(shared_data, 
     np.testing.assert_array_equal(robot.upper, ref.upper)
     qs = ref.random_q(np.random.default_rng(2), 50)
     np.testing.assert_allclose(_fk(robot, qs), _fk(ref, qs), rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------- exported programs
+
+
+def test_exported_program_files_cannot_reach_other_code_through_a_dotted_name():
+    """The unpickler of the exported-program files resolved any attribute of a jax module ('os.getcwd' inside
+    jax._src.api): a file in the cache folder could run code. Now only the tree definition types load."""
+    import pickle
+
+    from jaxhybrid.app.export_cache import _TreeUnpickler
+    from jaxhybrid.methods.hybrid import RolloutResult
+
+    def text(s):
+        b = s.encode()
+        return b"\x8c" + bytes([len(b)]) + b
+
+    for module, name in (("jax._src.api", "os.getcwd"), ("jaxhybrid.app.export_cache", "os.getcwd"),
+                         ("jax.numpy", "save"), ("jaxhybrid.app.export_cache", "compile_exported")):
+        payload = b"\x80\x04" + text(module) + text(name) + b"\x93" + b")" + b"R" + b"."  # module.name()
+        with pytest.raises(pickle.UnpicklingError, match="refusing"):
+            _TreeUnpickler(io.BytesIO(payload)).load()
+    tree = jax.tree_util.tree_structure(RolloutResult(*range(len(RolloutResult._fields))))
+    blob = _TreeUnpickler(io.BytesIO(pickle.dumps({"exported": b"x", "out_tree": tree}))).load()
+    assert blob["out_tree"] == tree

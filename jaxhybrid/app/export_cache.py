@@ -56,10 +56,18 @@ class _TreeUnpickler(pickle.Unpickler):
     only from jax/jaxlib (``PyTreeDef``, the registry) and jaxhybrid (the result NamedTuples), so a
     foreign file in the cache folder cannot run code on load; anything else is a damaged file."""
 
+    _JAX = {("jaxlib._jax.pytree", "PyTreeDef"), ("jax._src.tree_util", "default_registry")}
+
     def find_class(self, module, name):
-        if module.split(".")[0] in ("jax", "jaxlib", "jaxhybrid"):
+        # a dotted name ("os.system" inside a jax module) would reach any attribute: refused; of jaxhybrid,
+        # only the NamedTuple result types (a pytree node), of jax only the tree definition and its registry
+        if "." not in name and (module, name) in self._JAX:
             return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing class {module}.{name} in an exported-program file")
+        if "." not in name and module.split(".")[0] == "jaxhybrid":
+            obj = super().find_class(module, name)
+            if isinstance(obj, type) and issubclass(obj, tuple) and hasattr(obj, "_fields"):
+                return obj
+        raise pickle.UnpicklingError(f"refusing {module}.{name} in an exported-program file")
 
 
 def _is_key(x) -> bool:
