@@ -913,8 +913,9 @@ def view_run(folder, *, method: str | None = None, goal: int = 0, viewer: bool |
     if not wanted and (len(made) == 1 or not motions):
         wanted = made
     if wanted and not render:
+        why = ("no display" if not _has_display() else "viewer off") if motions else "no trajectories.npz to replay"
         for v in wanted:
-            say(f"[view] no display: the run's video is {v}")
+            say(f"[view] {why}: the run's video is {v}")
         return wanted[0]
     if not motions:
         raise InvalidInputError("RUN_FOLDER", f"{folder} holds no trajectories.npz: nothing to render")
@@ -927,7 +928,7 @@ def view_run(folder, *, method: str | None = None, goal: int = 0, viewer: bool |
         raise InvalidInputError("RUN_FOLDER", f"no display and no video in {folder}, and none can be rendered here "
                                               f"({res.reason}); the executed joints are in {traj_path} and "
                                               f"{folder / 'trajectories'}/*.csv")
-    say(f"[view] no display: rendered {res.files['mp4']} ({res.num_frames} frames, {method} opaque, "
+    say(f"[view] {'no display' if not _has_display() else 'viewer off'}: rendered {res.files['mp4']} ({res.num_frames} frames, {method} opaque, "
         f"{', '.join(m for m in motions if m != method) or 'no other method'} translucent)")
     return res.files["mp4"]
 
