@@ -1,6 +1,6 @@
 """Leave-one-demo-out on real demonstrations: the Sawyer pouring set shipped inside jaxhybrid.
 
-    python examples/sawyer_leave_one_out.py --out sawyer_loo_example   # all 15 folds, 50 updates, 2 seeds
+    python examples/sawyer_leave_one_out.py --out sawyer_loo_example   # all 15 folds, 50 updates, 2 seeds: ~2 min
     python examples/sawyer_leave_one_out.py --updates 250 --seeds 5    # the paper's search budget
     python examples/sawyer_leave_one_out.py --folds 5                  # one demonstration of each person
     python examples/sawyer_leave_one_out.py --quick                    # a smoke run: 3 folds, theta0 only
