@@ -33,7 +33,7 @@ def test_version_without_installed_metadata_reads_pyproject(monkeypatch):
 
 
 def test_licence_and_type_hints_ship():
-    assert PYPROJECT["project"]["license"]["text"] == "BSD-3-Clause"
+    assert PYPROJECT["project"]["license"] == "BSD-3-Clause" and "LICENSE" in PYPROJECT["project"]["license-files"]
     text = (REPO / "LICENSE").read_text()
     assert text.startswith("BSD 3-Clause License") and "the jaxhybrid authors" in text
     assert (REPO / "jaxhybrid" / "py.typed").is_file()
