@@ -427,6 +427,7 @@ class HybridPolicy:
         header = {
             "format": FORMAT, "version": FORMAT_VERSION,
             "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
+                       "num_fitted": int(self.model.demo_weight.shape[0]),  # demos as fitted (padded copies included)
                        "num_dofs": self.num_dofs, "num_components": int(self.config.num_components),
                        "orientation": self.orientation},
             "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
@@ -593,7 +594,7 @@ def _model_template(shapes: dict, config: hybrid.HybridConfig):
     """The pytree structure of a HybridModel of the saved shapes (no computation: eval_shape)."""
     from jaxhybrid.primitives.dmp import make_dmp_params
 
-    m, n, d = shapes["num_demos"], shapes["num_steps"], shapes["num_dofs"]
+    m, n, d = shapes.get("num_fitted", shapes["num_demos"]), shapes["num_steps"], shapes["num_dofs"]
     pose = bool(shapes.get("orientation", False))
     dtype = jnp.result_type(float)
     p_cart, p_joint = make_dmp_params(6 if pose else 3, tau=1.0, dt=0.01), make_dmp_params(d, tau=1.0, dt=0.01)

@@ -172,6 +172,12 @@ class HybridModel(NamedTuple):
     rot_goal_mean: jax.Array | None = None  # (3,) mean goal orientation coordinates (zero in the goal chart)
     quat_center: jax.Array | None = None  # (4,) centre of the fixed orientation chart (chart "start")
     cone: ConeModel | None = None  # axis-cone constraint on the pose path (:mod:`jaxhybrid.methods.axis_cone`)
+    # the demonstrations' spread (the ``fusion`` method, :mod:`jaxhybrid.methods.fusion`); weight-0 (padded) demos ignored
+    q_demo_cov: jax.Array | None = None  # (N, D, D) covariance of the joint demos at each step
+    q_cond_cov: jax.Array | None = None  # (N, D, D) the same of their deviation from the joint pDMP given start and end
+    x_cond_cov: jax.Array | None = None  # (N, 3, 3) the same for the Cartesian demos
+    q_demos: jax.Array | None = None  # (M, N, D) the joint demonstrations themselves
+    demo_weight: jax.Array | None = None  # (M,) each demonstration's weight (0: a padded copy)
 
 
 class HybridProblem(NamedTuple):
@@ -280,16 +286,36 @@ def _demo_mean(a, demo_weights):
     return jnp.sum(jnp.where(keep, w * a, 0.0), axis=0) / jnp.sum(jnp.where(keep, w, 0.0))
 
 
+def _demo_cov(a, demo_weights):
+    """(..., K, K) weighted covariance over the leading demo axis of ``a`` (M, ..., K) (weight 0: ignored)."""
+    w = jnp.ones(a.shape[:1], a.dtype) if demo_weights is None else jnp.asarray(demo_weights, a.dtype)
+    w = jnp.where(w > 0, w, 0.0)
+    w = w / jnp.sum(w)
+    d = a - jnp.sum(w.reshape((-1,) + (1,) * (a.ndim - 1)) * a, axis=0)[None]
+    return jnp.einsum("m,m...i,m...j->...ij", w, d, d)
+
+
+def _conditional_deviation(aff: AffineRollout, demos):
+    """(M, N, K) each demo minus the probabilistic DMP's mean rollout between that demo's own start and end."""
+    mean = jax.vmap(lambda y: _towards(aff, y[0], y[-1], True))(demos)
+    return demos - mean
+
+
 def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor,
               demo_weights=None, *, quats=None, quat_start=None, pose_data=None, quat_center=None) -> HybridModel:
     """The goal-independent precomputation on top of the two fitted probabilistic DMPs."""
     p_joint = joint_dmp.params
     precisions = _costs.step_precisions(joint_dmp.forcing_cov, joint_dmp.phase, p_joint.tau, p_joint.dt, d_floor)
+    joint_affine = affine_rollout(p_joint, joint_dmp.forcing_mean)
+    # the position-only Cartesian DMP's affine map; a pose model's first three dimensions are the position
+    cart_affine = affine_rollout(cart_dmp.params, cart_dmp.forcing_mean)
+    cart_pos_affine = cart_affine if quats is None else AffineRollout(*(c[:, :3] for c in cart_affine))
+    weights = jnp.ones(joints.shape[:1], joints.dtype) if demo_weights is None else jnp.asarray(demo_weights, joints.dtype)
     return HybridModel(
         cart=cart_dmp,
         joint=joint_dmp,
-        cart_affine=affine_rollout(cart_dmp.params, cart_dmp.forcing_mean),
-        joint_affine=affine_rollout(p_joint, joint_dmp.forcing_mean),
+        cart_affine=cart_affine,
+        joint_affine=joint_affine,
         precisions=precisions,
         q_start=q_start,
         x_start=x_start,
@@ -304,6 +330,11 @@ def _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper,
         rot_goal_mean=None if pose_data is None else _demo_mean(pose_data[:, -1, 3:], demo_weights),
         quat_center=None if quats is None else (jnp.asarray([1.0, 0.0, 0.0, 0.0], quats.dtype) if quat_center is None
                                                 else quat_center),
+        q_demo_cov=_demo_cov(joints, demo_weights),
+        q_cond_cov=_demo_cov(_conditional_deviation(joint_affine, joints), demo_weights),
+        x_cond_cov=_demo_cov(_conditional_deviation(cart_pos_affine, cart), demo_weights),
+        q_demos=joints,
+        demo_weight=weights,
     )
 
 

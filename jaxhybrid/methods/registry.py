@@ -55,6 +55,7 @@ class MethodSettings:
         prior_gain: its tracking gain k (1/s), >= 0.
         learning_rate: Adam step of ``gradient``.
         cmaes_sigma0: initial step size of ``cmaes`` (default sqrt(1e-4)).
+        branches: ``fusion`` tries every demonstrated final posture's branch (``False``: only their mean).
     """
 
     num_updates: int = 250
@@ -66,6 +67,7 @@ class MethodSettings:
     prior_gain: float = 1.0
     learning_rate: float = 0.01
     cmaes_sigma0: float = 0.01
+    branches: bool = True
 
     def __post_init__(self):
         for name in ("num_updates", "num_rollouts"):
@@ -338,3 +340,28 @@ def cmaes(ctx: MethodContext, model, problem, key) -> AdaptResult:
                              num_generations=s.num_updates)
     theta = theta.astype(theta0.dtype)
     return _from_rollout(_rollout(ctx, model, problem, theta), problem, theta, trace.cost[0], trace.cost)
+
+
+@register_method("fusion")
+def fusion(ctx: MethodContext, model, problem, key) -> AdaptResult:
+    """Both probabilistic DMPs fused by their uncertainty, branch-aware joint goals, limits enforced
+    (:mod:`jaxhybrid.methods.fusion`); no search."""
+    from jaxhybrid.methods import costs as _costs
+    from jaxhybrid.methods import fusion as _fusion
+
+    del key
+    q, goal, _, _ = _fusion.fuse(ctx.kin, model, problem, ctx.config, branches=ctx.settings.branches)
+    hand = hybrid.hand_scores(ctx.kin, problem, q, ctx.config)
+    viol, num_beyond = hybrid._limit_scores(q, model.lower, model.upper)
+    mu_q = hybrid._towards(model.joint_affine, problem.q_start, goal, ctx.config.exact_endpoint)
+    parts = _costs.hybrid_cost(ctx.params.gamma, _costs.mismatch_cost(jnp.diff(mu_q, axis=0), jnp.diff(q, axis=0),
+                                                                      model.precisions[1:]),
+                               _costs.joint_limit_cost(q, model.lower, model.upper), _costs.smoothness_cost(q))
+    jac = jax.vmap(_fusion._position_kin(ctx.kin).jacobian)(q)
+    min_sigma = jnp.sqrt(jnp.maximum(jnp.min(jnp.linalg.eigvalsh(jac @ jnp.swapaxes(jac, -1, -2))), 0.0))
+    finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(problem.goal))
+    return AdaptResult(q=q, ee=hand.ee, path=problem.path, ik_q=q, theta=_zeros(ctx, model), goal_error=hand.goal_error,
+                       path_rms=hand.cartesian_rms, limit_violation=viol, num_beyond_limits=num_beyond, cost=parts,
+                       initial_cost=parts.total, trace=parts.total[None], min_sigma=min_sigma,
+                       reached=hand.reached & finite, ee_quat=hand.ee_quat, goal_angle_error=hand.angle_error,
+                       path_angle_rms=hand.path_angle_rms, goal_quat=problem.goal_quat)
