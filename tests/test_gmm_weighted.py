@@ -177,8 +177,13 @@ def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
         for a, b in ((got.gmm, ref.gmm), (got.forcing_mean, ref.forcing_mean), (got.forcing_cov, ref.forcing_cov)):
             for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
                 np.testing.assert_allclose(u, v, atol=TOL32 * float(np.abs(v).max()))
-    for a, b in zip(jax.tree.leaves(model3), jax.tree.leaves(plain3)):
+    per_demo = ("q_demos", "demo_weight")  # one row per fitted demo: the padded model has a weight-0 copy more
+    for a, b in zip(jax.tree.leaves(model3._replace(**{f: None for f in per_demo})),
+                    jax.tree.leaves(plain3._replace(**{f: None for f in per_demo}))):
         np.testing.assert_allclose(a, b, atol=TOL32 * max(float(np.abs(b).max()), 1e-6))
+    w = np.asarray(model3.demo_weight)
+    np.testing.assert_array_equal(w > 0, [True, True, True, False])
+    np.testing.assert_allclose(np.asarray(model3.q_demos)[w > 0], np.asarray(plain3.q_demos), rtol=1e-6)
     np.testing.assert_allclose(model3.q_final_mean, np.mean(q[:3, -1], axis=0), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(model3.x_demo_mean, np.mean(x[:3], axis=0), rtol=1e-5, atol=1e-6)
     for a, b in zip(infos3, plain_infos3):

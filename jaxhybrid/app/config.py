@@ -102,6 +102,9 @@ class CostConfig:
     gamma: List[float] = field(default_factory=lambda: [0.01, 0.1, 1.0])
     d_floor: float = 0.01
     num_components: int = 4
+    # EM of both probabilistic DMPs (every entry point: the Python API, run, evaluate, sweep)
+    em_max_iter: int = 200
+    em_tol: float = 1e-6  # on the mean log-likelihood, or float32's resolution of it
     cost_feedback: bool = False
     exact_endpoint: bool = True
 

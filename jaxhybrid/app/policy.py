@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import logging
 import warnings
 from pathlib import Path
 
@@ -134,7 +135,7 @@ class HybridPolicy:
     @classmethod
     def fit(cls, demos, robot, *, tau: float | None = None, q_start=None, nullspace: str = "constant",
             num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
-            em: EMConfig = EMConfig(max_iter=300, tol=1e-3), params: hybrid.HybridParams | None = None,
+            em: EMConfig = EMConfig(), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
             dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL, orientation: bool = False,
             orientation_weight: float | None = None, cone: AxisCone | None = None) -> "HybridPolicy":
@@ -148,10 +149,11 @@ class HybridPolicy:
                 ``"robot"`` (``robot.q_start``), a keyframe name of the model, or (D,) values.
             nullspace: ``constant`` | ``rbf`` | ``attractor`` (see :func:`make_nullspace`).
             kinematics: ``chain`` | ``mjx`` | ``pallas``.
-            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs. The
-                default tolerance is scikit-learn's (1e-3 on the mean log-likelihood): EM runs in
-                float32, where a mean log-likelihood of order 10 resolves only ~1e-6, so the
-                library-wide 1e-6 would often end "unconverged" on rounding noise.
+            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs (one
+                default everywhere: :class:`~jaxhybrid.primitives.gmm.EMConfig`, tol 1e-6 on the mean
+                log-likelihood or the working precision's resolution of it; the command line's
+                ``cost.em_max_iter`` / ``cost.em_tol``). The iterations run and convergence are logged
+                and kept in ``info["em"]``.
             params, config, settings: cost hyper-parameters, static problem settings, method settings.
             duplicate_rtol: demos closer than this (relative to the data's extent, in both spaces)
                 are reported as near-identical (:func:`jaxhybrid.demos.demonstrations.find_duplicate_demos`).
@@ -261,6 +263,11 @@ class HybridPolicy:
                 warn_if_degenerate(inf, config.em, what)
             for w in caught:
                 _warn(str(w.message), log, w.category)
+        logging.getLogger("jaxhybrid.app.policy").info(
+            "EM (max_iter %d, tol %g): Cartesian GMM %d iterations (%s), joint GMM %d iterations (%s)",
+            config.em.max_iter, config.em.tol, int(cart_info.num_iter),
+            "converged" if bool(cart_info.converged) else "not converged", int(joint_info.num_iter),
+            "converged" if bool(joint_info.converged) else "not converged")
         ns_spec = {"kind": nullspace, "num_basis": int(num_basis), "gain": float(attractor_gain),
                    "q_preferred": q0.tolist()}
         ns = make_nullspace(nullspace, robot.num_dofs, num_basis=num_basis, gain=attractor_gain, q_preferred=q0)
@@ -269,8 +276,9 @@ class HybridPolicy:
             "num_steps": int(time.shape[1]), "q_start": q0.tolist(), "q_start_source": q_source,
             "start_gap_m": gap, "durations_s": durations.tolist(), "warnings": log,
             "orientation": bool(orientation), "start_angle_gap_deg": angle_gap,
-            "em": {name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter)}
-                   for name, i in (("cartesian", cart_info), ("joint", joint_info))},
+            "em": {"max_iter": int(config.em.max_iter), "tol": float(config.em.tol),
+                   **{name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter),
+                             "converged": bool(i.converged)} for name, i in (("cartesian", cart_info), ("joint", joint_info))}},
         }
         if cone is not None:
             info["cone"] = {**dataclasses.asdict(cone), "direction": np.asarray(model.cone.direction).tolist(),

@@ -126,7 +126,8 @@ def setup(cfg: dict, robot=None):
     demos = make_demonstrations(list(t), list(x), list(q))
     c = cfg["cost"]
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
-    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(),
+    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]),
+                                  em=EMConfig(max_iter=int(c.get("em_max_iter", 200)), tol=float(c.get("em_tol", 1e-6))),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
                                   exact_endpoint=bool(c["exact_endpoint"]))
     model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)

@@ -88,6 +88,10 @@ EMPTY_MASS = 1.0
 """A component with less than this many samples' worth of responsibility counts as empty."""
 
 
+#: EM has converged when the mean log-likelihood changes by less than this many float ulps of itself.
+RESOLUTION_ULPS = 16
+
+
 @dataclass(frozen=True)
 class EMConfig:
     """Static settings of :func:`fit_gmm` (hashable, pass as a static argument).
@@ -95,7 +99,9 @@ class EMConfig:
     Attributes:
         max_iter: maximum number of EM iterations (>= 1).
         tol: stop when the mean log-likelihood changes by less than this between two iterations
-            (scikit-learn's convention); ``tol=0`` runs exactly ``max_iter`` iterations.
+            (scikit-learn's convention), or by less than the working precision resolves of it
+            (:data:`RESOLUTION_ULPS` units in the last place; in float64 that is far below any
+            usual tol); ``tol=0`` runs exactly ``max_iter`` iterations.
     """
 
     max_iter: int = 200
@@ -271,7 +277,10 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6,
     def body(state: _EMState):
         new_gmm, ll = em_step(state.gmm, x, reg, weights)
         bad = ~jnp.isfinite(ll) | ~_is_regular(new_gmm)
-        converged = ~bad & (jnp.abs(ll - state.log_likelihood) < config.tol)
+        # below tol, or below what the working precision can resolve of the likelihood (float32: a
+        # mean log-likelihood of order 10 is resolved to ~1e-6, so a tol of 1e-6 would never be met)
+        floor = RESOLUTION_ULPS * jnp.finfo(dtype).eps * jnp.abs(ll) if config.tol > 0 else 0.0
+        converged = ~bad & (jnp.abs(ll - state.log_likelihood) < jnp.maximum(config.tol, floor))
         keep = lambda new, old: jnp.where(bad, old, new)  # noqa: E731
         gmm = jax.tree.map(keep, new_gmm, state.gmm)
         # the likelihood of state.gmm is still valid when only the M-step output is singular
