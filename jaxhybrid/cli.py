@@ -9,6 +9,7 @@
     jaxhybrid collect FOLDER [...]     one table (CSV + markdown) and a figure from a multirun/sweep folder
     jaxhybrid view RUN_FOLDER [...]    replay a finished run's executed motion (MuJoCo's viewer; without a
                                        display: the run's video, rendered if it has none)
+    jaxhybrid --version                the installed version
 
 Overrides are hydra's (``task=striking``, ``optimizer.c=10``, ``-m`` for multirun); the schema is
 :mod:`jaxhybrid.app.config`; a misspelt key gets the closest known one (``optimiser.c`` -> did you
@@ -967,6 +968,11 @@ def view_main(argv) -> int:
 def main(argv=None) -> None:
     """Entry point of the ``jaxhybrid`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("-V", "--version"):
+        from jaxhybrid import __version__
+
+        print(f"jaxhybrid {__version__}")
+        raise SystemExit(0)
     if argv and argv[0] not in ("-h", "--help") and argv[0] not in COMMANDS:
         import difflib
 

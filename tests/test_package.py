@@ -22,6 +22,12 @@ def test_version_is_the_pyproject_version():
     assert jaxhybrid.__version__ == PYPROJECT["project"]["version"] == version("jaxhybrid")
 
 
+def test_the_command_line_tells_its_version(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out == f"jaxhybrid {jaxhybrid.__version__}\n"
+
+
 def test_version_without_installed_metadata_reads_pyproject(monkeypatch):
     import importlib.metadata
 
