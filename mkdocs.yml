@@ -90,6 +90,7 @@ nav:
       - Rendering: rendering.md
   - The paper reproduction: paper.md
   - The method: method.md
+  - Fusion of both models: fusion.md
   - Results: results.md
   - Benchmarks:
       - benchmarks.md

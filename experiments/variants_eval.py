@@ -1,4 +1,4 @@
-"""Issue 9: every comparator and the ``hybrid_residual`` variant on the teacher families and on the
+"""Every comparator, the ``hybrid_residual`` variant and ``fusion`` on the teacher families and on the
 Sawyer leave-one-out; writes ``variants_eval.json`` and ``variants_eval.md``.
 
     python experiments/variants_eval.py --out docs/results            # defaults below
@@ -35,7 +35,9 @@ from jaxhybrid.paper.teacher import FAMILIES, demo_sets
 from jaxhybrid.app.policy import HybridPolicy
 
 BASELINES = ("theta0", "joint_prior", "mean_of_demos")
-COLUMNS = ("theta0", "joint_prior", "mean_of_demos", "joint_pdmp", "hybrid", "hybrid_residual")
+COLUMNS = ("theta0", "joint_prior", "mean_of_demos", "joint_pdmp", "hybrid", "hybrid_residual", "fusion")
+#: the references ``fusion`` is judged against: the best of these per goal
+REFERENCES = ("theta0", "joint_prior", "mean_of_demos", "joint_pdmp")
 
 
 def rms_deg(q, truth):
@@ -60,6 +62,9 @@ def summarise(eq: dict, eg: dict, nb: dict, variant: str = "hybrid_residual") ->
         "frac_variant_strictly_better_than_joint_prior": float(np.mean(v < jp - 1e-6)),
         "median_gain_vs_joint_prior_deg": float(np.median(jp - v)),
         "frac_hybrid_le_best_baseline": float(np.mean(eq["hybrid"] <= best + 1e-6)) if "hybrid" in eq else None,
+        **({"frac_fusion_le_best_reference": float(np.mean(eq["fusion"] <= np.min(np.stack([eq[b] for b in REFERENCES]), 0)
+                                                          + 1e-6)),
+            "frac_fusion_goal_le_1mm": float(np.mean(eg["fusion"] <= 1.0))} if "fusion" in eq else {}),
     }
 
 
@@ -88,7 +93,7 @@ def run_families(robot, families, args, vs: variants.ResidualSettings, say) -> d
     keys = jax.vmap(lambda k: jax.random.split(k, num_goals))(jax.random.split(jax.random.key(0), num_sets))
     ctx = pols[0].context(hyb)
     outs = {}
-    for m in ("theta0", "joint_prior", "hybrid", "hybrid_residual"):
+    for m in ("theta0", "joint_prior", "hybrid", "hybrid_residual", "fusion"):
         t1 = time.perf_counter()
         if m == "hybrid_residual":
             one = lambda mdl, p, k: variants.run_residual(ctx, mdl, p, k, vs)  # noqa: E731
@@ -182,7 +187,7 @@ def run_sawyer(args, vs, say) -> dict:
 
 def markdown(doc: dict) -> str:
     a = doc["args"]
-    lines = ["# Issue 9: comparators and `hybrid_residual`", "",
+    lines = ["# Comparators, `hybrid_residual` and `fusion`", "",
              f"Settings of `hybrid_residual` (one for all): `{doc['variant_settings']}`; the update count is "
              f"{a['family_updates']} on the teacher families and {a['sawyer_updates']} on the Sawyer set "
              f"(`hybrid`: {a['family_updates']} and {a.get('sawyer_hybrid_updates') or a['sawyer_updates']}; "
@@ -203,6 +208,14 @@ def markdown(doc: dict) -> str:
     for name, r in doc["results"].items():
         lines.append(f"| {name} | " + " | ".join(f"{r['max_E_g_mm'][m]:.2f} / {r['samples_beyond_limits'][m]}"
                                                  for m in COLUMNS) + " |")
+    fus = {n: r for n, r in doc["results"].items() if "frac_fusion_le_best_reference" in r}
+    if fus:
+        lines += ["", "`fusion` against the best reference per goal (theta0, joint_prior, mean of the demos, joint pDMP):", "",
+                  "| set | n | fusion median E_q [deg] | fusion <= best reference | fusion goal <= 1 mm | beyond-limit samples |",
+                  "|---|---|---|---|---|---|"]
+        for n, r in fus.items():
+            lines.append(f"| {n} | {r['num']} | {r['median_E_q_deg']['fusion']:.2f} | {r['frac_fusion_le_best_reference']:.2f} | "
+                         f"{r['frac_fusion_goal_le_1mm']:.2f} | {r['samples_beyond_limits']['fusion']} |")
     ess = {n: r["variant_ess"] for n, r in doc["results"].items() if "variant_ess" in r}
     if ess:
         lines += ["", "ESS of the variant's weights (of H): " + "; ".join(
