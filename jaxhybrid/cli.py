@@ -258,6 +258,7 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
         wall = time.perf_counter() - t0
         trajectories[f"{name}/q"] = np.asarray(res.q, dtype=float)  # (G, N, D) executed joint trajectory
         trajectories[f"{name}/ee"] = np.asarray(res.ee, dtype=float)  # (G, N, 3) its hand path
+        trajectories.setdefault("adapted_path", np.asarray(res.path, dtype=float)[..., :3])  # (G, N, 3) the Cartesian DMP
         metrics["methods"][name] = {
             "goal_error_mm": (res.goal_error * 1e3).tolist(), "path_rms_mm": (res.path_rms * 1e3).tolist(),
             "samples_beyond_limits": res.num_beyond_limits.tolist(), "limit_violation_rad": res.limit_violation.tolist(),
@@ -277,10 +278,101 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     import json
 
     write_trajectories(out, trajectories, cfg["methods"])
+    if cfg.get("figures", True):
+        metrics["figures"] = run_figures(out, robot, policy, demos, trajectories, cfg["task"]["name"], progress)
+    if cfg.get("media", True):
+        metrics["media"] = run_video(out, robot, trajectories, cfg["methods"], progress)
     _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float))
     progress(f"[metrics] written {out / 'metrics.json'}; trajectories in {out / 'trajectories.npz'} (+ CSV)")
     progress(results_table(metrics))
     return metrics
+
+
+def run_figures(out: Path, robot, policy, demos, arrays: dict, task_name: str, progress=print) -> dict:
+    """``fig_joints.png`` and ``fig_hand_paths.png`` of a run on any robot (:mod:`jaxhybrid.app.figures`).
+
+    A figure that fails is logged (with its traceback in the run log) and named in the result; the
+    run's results are kept either way."""
+    import time
+
+    from jaxhybrid.app import figures
+
+    t0 = time.perf_counter()
+    methods = [k[:-2] for k in arrays if k.endswith("/q")]
+    model = policy.model
+    weight = None if model.demo_weight is None else np.asarray(model.demo_weight) > 0
+    demos_q = None if model.q_demos is None else np.asarray(model.q_demos, float)
+    if demos_q is not None and weight is not None:
+        demos_q = demos_q[weight]  # padded copies left out
+    demo_std = None
+    if demos_q is None and model.q_demo_cov is not None:
+        demo_std = np.sqrt(np.clip(np.diagonal(np.asarray(model.q_demo_cov, float), axis1=-2, axis2=-1), 0, None))
+    title = f"{robot.name}, {task_name}"
+    jobs = {
+        "fig_joints.png": lambda path: figures.joints_figure(
+            path, arrays["time_s"], {m: arrays[f"{m}/q"] for m in methods}, demos_q=demos_q,
+            demo_mean=None if demos_q is not None else np.asarray(model.q_demo_mean, float), demo_std=demo_std,
+            joint_names=robot.joint_names, lower=robot.lower, upper=robot.upper,
+            title=f"{title}: executed joint trajectories"),
+        "fig_hand_paths.png": lambda path: figures.hand_paths_figure(
+            path, arrays["time_s"], {m: arrays[f"{m}/ee"] for m in methods}, arrays["goals"],
+            adapted=arrays.get("adapted_path"), demos_x=np.asarray(demos.cartesian, float)[..., :3],
+            title=f"{title}: hand paths"),
+    }
+    written, failed = [], {}
+    for name, job in jobs.items():
+        try:
+            job(out / name)
+            written.append(name)
+        except Exception as exc:  # a figure that cannot be drawn must not lose the run's results
+            log.exception("[figures] %s failed", name)
+            failed[name] = f"{type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - t0
+    progress(f"[figures] {', '.join(written) or 'none'} written into {out} ({wall:.1f} s)"
+             + "".join(f"; {n} FAILED ({why})" for n, why in failed.items()))
+    return {"files": written, "failed": failed, "wall_s": wall}
+
+
+def run_video(out: Path, robot, arrays: dict, methods, progress=print) -> dict:
+    """``motion_goal0.mp4`` (+ ``motion_goal0_frame.png``): every method's executed motion towards the
+    first goal, overlaid (:func:`jaxhybrid.app.render.render_motion`), small and short (480 x 360, at
+    most about 60 frames). Without a working offscreen OpenGL it says why in one line and renders nothing."""
+    import time
+    import warnings
+
+    from jaxhybrid.app import render
+
+    t0 = time.perf_counter()
+    t = np.asarray(arrays["time_s"], float)
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.01
+    duration = max(float(t[-1] - t[0]), dt)
+    fps = float(np.clip(60.0 / duration, 2.0, 15.0))  # plays in real time, at most about 60 frames
+    motions = {m: np.asarray(arrays[f"{m}/q"][0], float) for m in methods}
+    pts = np.concatenate([np.asarray(arrays[f"{m}/ee"][0], float) for m in methods] + [np.asarray(arrays["goals"])[:1]])
+    span = pts.max(0) - pts.min(0)
+    flat = span[2] < 0.2 * max(span[0], span[1])  # a motion in a horizontal plane: seen from above, not edge-on
+    settings = render.RenderSettings(width=480, height=360, fps=fps, outputs=("mp4", "png"), frame_at=1.0,
+                                     elevation=-65.0 if flat else -15.0, timeout_s=300.0)
+    try:
+        with warnings.catch_warnings():  # unavailable GL: reported below in one line, not as a Python warning
+            warnings.simplefilter("ignore", render.RenderWarning)
+            res = render.render_motion(out, robot, motions, dt, np.asarray(arrays["goals"][0], float),
+                                       settings=settings, name="motion_goal0")
+    except Exception as exc:  # a render failure must not lose the run's results
+        log.exception("[media] the video failed")
+        res = None
+        reason = f"the video failed ({type(exc).__name__}: {exc})"
+    else:
+        reason = res.reason
+    wall = time.perf_counter() - t0
+    if res is None or not res.available:
+        progress(f"[media] no video: {reason}")
+        return {"available": False, "reason": reason, "wall_s": wall}
+    files = sorted(p.name for p in res.files.values())
+    progress(f"[media] {', '.join(files)}: {', '.join(methods)} towards goal 0, {res.num_frames} frames "
+             f"({res.width} x {res.height}, {res.backend}) in {wall:.1f} s")
+    return {"available": True, "files": files, "frames": res.num_frames, "fps": res.fps, "width": res.width,
+            "height": res.height, "backend": res.backend, "render_s": res.render_s, "wall_s": wall}
 
 
 def write_trajectories(out: Path, arrays: dict, methods) -> None:
@@ -364,7 +456,20 @@ def _register():
         OmegaConf.register_new_resolver("uid", lambda: uuid.uuid4().hex[:8])  # unique run folders
     if not OmegaConf.has_resolver("cfg_hash"):
         OmegaConf.register_new_resolver("cfg_hash", _config_hash_resolver)  # sweep job folders
+    if not OmegaConf.has_resolver("run_name"):
+        OmegaConf.register_new_resolver("run_name", run_folder_name)  # run folders named after robot and task
     config.register()
+
+
+def run_folder_name(robot: str, task: str) -> str:
+    """``${run_name:${robot.name},${task.name}}``: the run folder's name, ``<robot>_<task>``
+    (``coman_handshake``, ``myarm_handshake``); a task already named after the robot keeps its name
+    (``sawyer`` + ``sawyer_pouring`` -> ``sawyer_pouring``). Characters other than letters, digits,
+    ``-``, ``_`` and ``.`` become ``_``."""
+    import re
+
+    robot, task = (re.sub(r"[^A-Za-z0-9._-]+", "_", str(v)).strip("._") or "run" for v in (robot, task))
+    return task if task == robot or task.startswith(f"{robot}_") else f"{robot}_{task}"
 
 
 def _config_hash_resolver(*, _root_) -> str:

@@ -93,7 +93,7 @@ def joints_figure(path, time, motions: Mapping[str, np.ndarray], *, demos_q=None
                   max_goals: int = 8) -> Path:
     """Every joint over time: each method's executed trajectory per goal, the demonstrations as a band.
 
-    One panel per joint (three per row). The demonstrations' mean is a grey dashed line and their
+    One panel per joint (three per row, titled with its name). The demonstrations' mean is a grey dashed line and their
     spread a grey band (mean ± one standard deviation at every sample); beyond a joint limit the
     panel is shaded red (only where the limit falls inside the drawn range).
 
@@ -135,6 +135,7 @@ def joints_figure(path, time, motions: Mapping[str, np.ndarray], *, demos_q=None
     num_goals = next(iter(motions.values())).shape[0]
     shown = min(num_goals, int(max_goals))
 
+    shaded = False  # some panel shows a joint limit
     ncols = min(d, 3)
     nrows = math.ceil(d / ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 2.9 * nrows + 0.8), sharex=True, squeeze=False)
@@ -152,7 +153,7 @@ def joints_figure(path, time, motions: Mapping[str, np.ndarray], *, demos_q=None
             ax.plot(time, demo_mean[:, j], color=DEMO_COLOUR, ls="--", lw=1.3)
             values.append(demo_mean[:, j])
         for i, arr in enumerate(motions.values()):
-            lw = max(2.6 - 0.6 * i, 1.1)  # earlier methods wider: a trajectory another retraces stays visible
+            lw = max(3.0 - 0.9 * i, 1.1)  # earlier methods wider: a trajectory another retraces stays visible
             for g in range(shown):
                 ax.plot(time, arr[g, :, j], color=_colour(i), lw=lw, ls=GOAL_STYLES[g % len(GOAL_STYLES)])
         allv = np.concatenate(values)
@@ -161,13 +162,13 @@ def joints_figure(path, time, motions: Mapping[str, np.ndarray], *, demos_q=None
         ylo, yhi = vmin - pad, vmax + pad
         if np.isfinite(lim[0][j]) and lim[0][j] > ylo - pad:
             ax.axhspan(ylo - 10 * pad, lim[0][j], color="tab:red", alpha=0.12, lw=0)
-            ylo = min(ylo, lim[0][j] - pad)
+            ylo, shaded = min(ylo, lim[0][j] - pad), True
         if np.isfinite(lim[1][j]) and lim[1][j] < yhi + pad:
             ax.axhspan(lim[1][j], yhi + 10 * pad, color="tab:red", alpha=0.12, lw=0)
-            yhi = max(yhi, lim[1][j] + pad)
+            yhi, shaded = max(yhi, lim[1][j] + pad), True
         ax.set_ylim(ylo, yhi)
         ax.set_xlim(time[0], time[-1])
-        ax.set_title(f"joint {names[j]}", fontsize=11, fontweight="bold")
+        ax.set_title(names[j], fontsize=11, fontweight="bold")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=9)
         if j % ncols == 0:
@@ -179,12 +180,12 @@ def joints_figure(path, time, motions: Mapping[str, np.ndarray], *, demos_q=None
     if demo_mean is not None:
         extra.append((Line2D([], [], color=DEMO_COLOUR, ls="--", lw=1.3,
                              label="demos: mean" + (" ± 1 std" if demo_std is not None else "")), None))
-    if any(np.isfinite(v).any() for v in lim):
+    if shaded:
         extra.append((Patch(color="tab:red", alpha=0.25, label="beyond a joint limit"), None))
     _legend(fig, list(motions), shown, extra)
     more = f" (first {shown} of {num_goals} goals)" if shown < num_goals else ""
     fig.suptitle((title or "executed joint trajectories") + more, fontsize=12)
-    fig.tight_layout(rect=(0, 0.6 / (2.9 * nrows + 0.8), 1, 0.97))
+    fig.tight_layout(rect=(0, 0.45 / (2.9 * nrows + 0.8), 1, 0.97))
     return _save(fig, path)
 
 
@@ -225,7 +226,7 @@ def hand_paths_figure(path, time, motions: Mapping[str, np.ndarray], goals, *, a
     shown = min(num_goals, int(max_goals))
 
     fig = plt.figure(figsize=(13, 6.8))
-    grid = fig.add_gridspec(3, 2, width_ratios=(1.25, 1), hspace=0.12, wspace=0.12)
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.2, 1), hspace=0.12, wspace=0.4)
     ax3 = fig.add_subplot(grid[:, 0], projection="3d")
     axes = [fig.add_subplot(grid[k, 1]) for k in range(3)]
     for k in (0, 1):
@@ -241,21 +242,21 @@ def hand_paths_figure(path, time, motions: Mapping[str, np.ndarray], goals, *, a
             pts.append(d)
     for g in range(shown):
         ls = GOAL_STYLES[g % len(GOAL_STYLES)]
-        if adapted is not None:
-            a = adapted[g]
-            ax3.plot(a[:, 0], a[:, 1], a[:, 2], color=ADAPTED_COLOUR, lw=1.0, ls="--")
-            for k in range(3):
-                axes[k].plot(time, a[:, k], color=ADAPTED_COLOUR, lw=1.0, ls="--")
-            pts.append(a)
         for i, arr in enumerate(motions.values()):
             p = arr[g]
-            lw = max(3.2 - 0.8 * i, 1.1)
+            lw = max(3.6 - 1.1 * i, 1.1)  # earlier methods wider: a path another retraces stays visible
             ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_colour(i), lw=lw, ls=ls)
             ax3.scatter(*p[0], color=_colour(i), marker="o", s=18)
             ax3.scatter(*p[-1], color=_colour(i), marker="s", s=18)
             for k in range(3):
                 axes[k].plot(time, p[:, k], color=_colour(i), lw=lw, ls=ls)
             pts.append(p)
+        if adapted is not None:  # on top: executed paths that follow it exactly would hide it
+            a = adapted[g]
+            ax3.plot(a[:, 0], a[:, 1], a[:, 2], color=ADAPTED_COLOUR, lw=1.0, ls="--", zorder=5)
+            for k in range(3):
+                axes[k].plot(time, a[:, k], color=ADAPTED_COLOUR, lw=1.0, ls="--", zorder=5)
+            pts.append(a)
         ax3.scatter(*goals[g], color=GOAL_RGBA[:3], edgecolor="k", marker="*", s=200, zorder=10)
         for k in range(3):
             axes[k].scatter([time[-1]], [goals[g, k]], color=GOAL_RGBA[:3], edgecolor="k", marker="*", s=90, zorder=10)

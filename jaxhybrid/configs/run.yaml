@@ -17,7 +17,7 @@ hydra:
     failed_jobs:   # a multirun with a failed job exits non-zero and lists the failed folders
       _target_: jaxhybrid.cli.FailedJobs
   run:
-    dir: outputs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
+    dir: outputs/${run_name:${robot.name},${task.name}}/${now:%Y-%m-%d_%H-%M-%S}_${uid:}   # e.g. outputs/coman_handshake/...
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}_${uid:}
     subdir: ${cfg_hash:}   # a hash of the job's configuration: a re-run with the same sweep.dir skips finished jobs
