@@ -1,8 +1,8 @@
 """Figures of a run on any robot: every joint over time, and the hand paths in 3-D and per axis.
 
 Plain matplotlib (Agg); each function takes arrays and a path and writes one PNG atomically
-(:func:`jaxhybrid._files.atomic_write`). Nothing here knows the paper's robot or teacher; the
-methods' colours are the video's (:data:`jaxhybrid.app.render.PALETTE`), so a method has one colour
+(``jaxhybrid._files.atomic_write``). Nothing here knows the paper's robot or teacher; the
+methods' colours are the video's (``jaxhybrid.app.render.PALETTE``), so a method has one colour
 in every picture of a run.
 
 Conventions shared by both figures:
@@ -12,11 +12,14 @@ Conventions shared by both figures:
 * Time runs left to right on ``time`` (N,) in seconds.
 
 Examples:
-    >>> import numpy as np, tempfile, pathlib
+    >>> import pathlib, tempfile
+    >>> import numpy as np
     >>> from jaxhybrid.app.figures import joints_figure
     >>> t = np.linspace(0, 1, 20); q = np.stack([np.sin(t), np.cos(t)], -1)[None]   # one goal, 2 joints
-    >>> out = pathlib.Path(tempfile.mkdtemp()) / "fig_joints.png"
-    >>> joints_figure(out, t, {"theta0": q}, demos_q=np.stack([q[0], q[0] + 0.1])).stat().st_size > 10_000
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = joints_figure(pathlib.Path(tmp) / "fig_joints.png", t, {"theta0": q},
+    ...                         demos_q=np.stack([q[0], q[0] + 0.1]))
+    ...     out.stat().st_size > 10_000
     True
 """
 
