@@ -56,6 +56,18 @@ def test_tiny_experiment_writes_figures_and_metrics(tmp_path, monkeypatch):
     np.testing.assert_array_equal(ck.arrays["search/trace/parts"], st.parts_curve)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["goals"].keys() == metrics["goals"].keys() == {"goal0", "goal1"}
+    # the recommended method runs beside the paper's: its scores are those of the registry method on its own
+    from jaxhybrid.methods.registry import MethodContext, MethodSettings, get_method
+
+    ctx = MethodContext(st.kin, st.nspace, st.params, st.hconfig, MethodSettings())
+    for g in range(st.num_goals):
+        prob = jax.tree.map(lambda a: a[g], st.problems)
+        own = jax.jit(lambda p: get_method("fusion")(ctx, st.model, p, jax.random.key(0)))(prob)
+        got = saved["goals"][f"goal{g}"]["fusion"]
+        assert got["goal_error_mm"] == pytest.approx(float(own.goal_error) * 1e3, abs=1e-3)
+        want = np.degrees(np.sqrt(np.mean((np.asarray(own.q) - st.truth_q[g]) ** 2)))
+        assert got["joint_rms_to_teacher_deg"] == pytest.approx(want, rel=1e-4, abs=1e-4)
+        assert got["samples_beyond_limits"] == 0
     for g in saved["goals"].values():
         for method in ("hybrid", "baseline"):
             assert method in g

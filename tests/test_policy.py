@@ -205,7 +205,7 @@ def test_numeric_settings_are_traced_not_compiled_in(planar):
     _, demos, policy = planar
     goal = demos.cartesian[0, -1] + np.array([0.01, 0.0, 0.0])
     key = jax.random.key(0)
-    runs = [policy.adapt(goal, key, settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
+    runs = [policy.adapt(goal, key, method="hybrid", settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
             for c, s in ((3.0, 1e-4), (30.0, 1e-2))]
     key_settings = jh.methods.registry.program_settings(SETTINGS)
     hybrid_programs = [fn for (method, settings, batched), fn in policy._compiled.items()

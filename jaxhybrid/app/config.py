@@ -103,7 +103,7 @@ class CostConfig:
     d_floor: float = 0.01
     num_components: int = 4
     # EM of both probabilistic DMPs (every entry point: the Python API, run, evaluate, sweep)
-    em_max_iter: int = 200
+    em_max_iter: int = 1000
     em_tol: float = 1e-6  # on the mean log-likelihood, or float32's resolution of it
     cost_feedback: bool = False
     exact_endpoint: bool = True
@@ -136,7 +136,7 @@ class PriorConfig:
 
 @dataclass
 class EvaluateConfig:
-    methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "joint_prior", "joint_dmp0"])
+    methods: List[str] = field(default_factory=lambda: ["fusion", "hybrid", "theta0", "joint_prior", "joint_dmp0"])
     num_seeds: int = 5
     # full-pose tasks: fraction of samples whose hand axis ``cone_axis`` (0 x, 1 y, 2 z) lies within
     # ``cone_deg`` of the reference orientation's (the mean of the demos' first samples); null: not scored
@@ -157,7 +157,8 @@ class RunConfig:
     cmaes: CmaesConfig = field(default_factory=CmaesConfig)
     prior: PriorConfig = field(default_factory=PriorConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
-    methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "joint_prior"])
+    # the paper's hybrid and theta = 0, and the recommended method (fusion); add gradient/cmaes to run them
+    methods: List[str] = field(default_factory=lambda: ["hybrid", "theta0", "fusion"])
     kinematics: str = "chain"
     seed: int = 0
     figures: bool = True

@@ -349,7 +349,14 @@ class HybridPolicy:
             self._compiled[cache_key] = jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)) if batched else fn)
         return functools.partial(self._compiled[cache_key], self.context(settings))
 
-    def adapt(self, goal, key=None, *, start=None, method: str = "hybrid",
+    @property
+    def default_method(self) -> str:
+        """The method :meth:`adapt` runs when none is named: ``fusion`` (the closest imitation measured
+        on real and taught demonstrations, no search), ``joint_prior`` for full-pose policies (fusion
+        fuses hand positions only)."""
+        return "joint_prior" if self.orientation else "fusion"
+
+    def adapt(self, goal, key=None, *, start=None, method: str | None = None,
               settings: _methods.MethodSettings | None = None, goal_quat=None) -> _methods.AdaptResult:
         """Adapt to a new Cartesian goal with a registered method.
 
@@ -360,7 +367,8 @@ class HybridPolicy:
                 :func:`jaxhybrid.primitives.quaternion.from_xyzw`); default the demos' mean final orientation.
             key: PRNG key (default ``jax.random.key(0)``); split over the B goals.
             start: (D,) start posture (default: the policy's); no refit is needed.
-            method: a name of :func:`jaxhybrid.methods.registry.registered_methods`.
+            method: a name of :func:`jaxhybrid.methods.registry.registered_methods` (default
+                :attr:`default_method`: ``fusion``; the paper's method is ``"hybrid"``).
             settings: :class:`~jaxhybrid.methods.registry.MethodSettings` (default: the policy's).
 
         Returns:
@@ -372,6 +380,7 @@ class HybridPolicy:
             GoalNotReachedWarning: per goal not reached, naming the goal index, the goal, the error
                 and the joint-limit violation (the result is still returned, with ``reached = False``).
         """
+        method = self.default_method if method is None else method
         _methods.get_method(method)  # unknown names fail before anything is built
         goals = hybrid.check_goals(goal, "goal")
         key = jax.random.key(0) if key is None else key

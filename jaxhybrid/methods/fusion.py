@@ -48,6 +48,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.methods import hybrid
 from jaxhybrid.kinematics.pose import PoseKinematics
 
@@ -87,20 +88,20 @@ def fusion_step(sigma_q, jac, sigma_x, mu_q, q_prev, x_prev, mu_x, lower, upper,
     Returns ``(q, free)``: (D,) the posture and (D,) the mask of joints left free.
     """
     d = mu_q.shape[0]
-    free = jnp.ones((d,), bool)
-    target = mu_q
-    q = mu_q
     eye3 = jnp.eye(3, dtype=mu_q.dtype)
-    for _ in range(passes):
+
+    def one_pass(_, carry):
+        free, target, _q = carry
         m = free.astype(mu_q.dtype)
         s = sigma_q * m[:, None] * m[None, :]  # the held joints do not move for the task
         r = mu_x - x_prev - jac @ (target - q_prev)
         a = jac @ s @ jac.T + sigma_x
         a = a + (DAMPING * jnp.trace(a) / 3 + jnp.finfo(a.dtype).tiny) * eye3  # a rank-deficient J stays finite
         q = target + s @ jac.T @ jnp.linalg.solve(a, r)
-        beyond = (q < lower) | (q > upper)
-        free = free & ~beyond
-        target = jnp.where(free, target, jnp.clip(q, lower, upper))
+        free = free & ~((q < lower) | (q > upper))
+        return free, jnp.where(free, target, jnp.clip(q, lower, upper)), q
+
+    free, _, q = jax.lax.fori_loop(0, passes, one_pass, (jnp.ones((d,), bool), mu_q, mu_q))
     return jnp.clip(q, lower, upper), free
 
 
@@ -164,8 +165,11 @@ def fuse(kin, model: hybrid.HybridModel, problem: hybrid.HybridProblem, config: 
 
     Returns ``(q (N, D), goal (D,), scores (B,), best ())``.
     """
+    if hybrid.is_pose(problem):
+        raise InvalidInputError("method", "fusion fuses hand positions only; for a full-pose task use joint_prior or "
+                                          "hybrid_residual")
     if model.q_cond_cov is None:
-        raise ValueError("this model has no demonstration spread (fit it again with this version)")
+        raise InvalidInputError("model", "has no demonstration spread (a model fitted by an older version: fit it again)")
     dtype = model.q_start.dtype
     sigma_q = floored(model.q_cond_cov, absolute=Q_FLOOR_ABS)
     sigma_x = floored(model.x_cond_cov, absolute=X_FLOOR_ABS)

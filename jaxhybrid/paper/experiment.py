@@ -127,7 +127,7 @@ def setup(cfg: dict, robot=None):
     c = cfg["cost"]
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
     hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]),
-                                  em=EMConfig(max_iter=int(c.get("em_max_iter", 200)), tol=float(c.get("em_tol", 1e-6))),
+                                  em=EMConfig(max_iter=int(c.get("em_max_iter", 1000)), tol=float(c.get("em_tol", 1e-6))),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
                                   exact_endpoint=bool(c["exact_endpoint"]))
     model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)
@@ -524,7 +524,44 @@ def evaluate(st: Stage) -> dict:
                             "joint_rms_to_teacher_rad": float(joint_rms(fr.q[g], truth_q[g])),
                             "cartesian_rms_to_dmp_mm": float(fr.cartesian_rms[g]) * 1e3}
         metrics["goals"][f"goal{g}"] = gm
+    for name, (res, c_s, w_s) in registry_methods(st).items():
+        metrics["timing"][name] = {"compile_s": c_s, "wall_s": w_s}
+        for g in range(num_goals):
+            q = np.asarray(res.q[g])
+            metrics["goals"][f"goal{g}"][name] = {
+                "goal_error_mm": float(res.goal_error[g]) * 1e3,
+                "joint_rms_to_teacher_rad": float(joint_rms(q, truth_q[g])),
+                "joint_rms_to_teacher_deg": float(np.degrees(np.sqrt(np.mean((q - np.asarray(truth_q[g])) ** 2)))),
+                "cartesian_rms_to_dmp_mm": float(res.path_rms[g]) * 1e3,
+                "samples_beyond_limits": int(res.num_beyond_limits[g]), "reached": bool(res.reached[g])}
     return metrics
+
+
+#: Methods of the registry the experiment runs beside the paper's, when named in ``methods`` (no search:
+#: one compiled call over the goals each).
+REGISTRY_METHODS = ("fusion", "joint_prior", "joint_dmp0")
+
+
+def registry_methods(st: Stage) -> dict:
+    """name -> (AdaptResult over the goals, compile s, run s) for the :data:`REGISTRY_METHODS` in ``methods``."""
+    from jaxhybrid.methods.registry import MethodContext, MethodSettings, get_method
+
+    out = {}
+    names = [m for m in REGISTRY_METHODS if m in list(st.cfg.get("methods") or ())]
+    if not names:
+        return out
+    ctx = MethodContext(st.kin, st.nspace, st.params, st.hconfig, MethodSettings())
+    key = jax.random.key(int(st.cfg["seed"]))
+    for name in names:
+        fn = get_method(name)
+        run = jax.jit(lambda ctx, model, problems, fn=fn: jax.vmap(lambda p: fn(ctx, model, p, key))(problems))
+        t0 = time.perf_counter()
+        compiled = run.lower(ctx, st.model, st.problems).compile()
+        c_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = jax.tree.map(np.asarray, jax.block_until_ready(compiled(ctx, st.model, st.problems)))
+        out[name] = (res, c_s, time.perf_counter() - t0)
+    return out
 
 
 PART_NAMES = ("J_e", "J_l", "J_s")

@@ -104,7 +104,7 @@ class EMConfig:
             usual tol); ``tol=0`` runs exactly ``max_iter`` iterations.
     """
 
-    max_iter: int = 200
+    max_iter: int = 1000
     tol: float = 1e-6
 
     def __post_init__(self):
