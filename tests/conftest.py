@@ -22,9 +22,15 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 # xdist runs whole files per worker (pyproject: --dist loadfile), so module fixtures are built once;
-# the files that take longest go first so the two workers end together (measured on the 2-core CI)
-_FIRST = ("test_pose_ik.py", "test_resume.py", "test_pose_pipeline.py", "test_readme.py", "test_hybrid.py",
-          "test_experiment.py", "test_ik.py", "test_policy.py", "test_methods_mjx.py", "test_axis_cone.py")
+# the files that take longest go first so the two workers end together (longest-first, from a full
+# run's --durations on 2 cores). pyproject passes --no-loadscope-reorder: xdist's default reorders the
+# files by their number of tests, which put the slow one-test files (submitit, panda, mjx) last.
+_FIRST = ("test_pose_pipeline.py", "test_policy.py", "test_pose_ik.py", "test_experiment.py", "test_methods_mjx.py",
+          "test_submitit.py", "test_kinematics.py", "test_ik.py", "test_readme.py", "test_cli.py",
+          "test_gmm_weighted.py", "test_axis_cone.py", "test_resume.py", "test_panda_demos.py", "test_qdmp.py",
+          "test_hybrid.py", "test_pallas_ik.py", "test_gmm.py", "test_quaternion.py", "test_sweep.py",
+          "test_pose_six_dof.py", "test_reliability_more.py", "pdmp.py", "test_search.py", "test_dmp.py",
+          "test_evaluate.py")
 
 
 def pytest_collection_modifyitems(items):

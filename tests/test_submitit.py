@@ -23,9 +23,8 @@ pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _jaxhybrid(args, cwd):
-    # the launcher's jobs run at once: no shared compilation cache (JAX's has no cross-process lock)
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR="off")
+def _jaxhybrid(args, cwd, cache):
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO), JAXHYBRID_CACHE_DIR=str(cache))
     return subprocess.run([sys.executable, "-m", "jaxhybrid.cli", *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=900)
 
@@ -47,10 +46,23 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     tiny = ["robot=custom", "robot.name=planar", "robot.start=demos", "demos=files", f"demos.path={tmp_path / 'demos.npz'}",
             "demos.num_steps=null", "task.tau=null", f"task.goals=[{goal}]", "optimizer.num_updates=2",
             "optimizer.num_rollouts=4", "cost.num_components=2", "figures=false", "methods=[hybrid,theta0]"]
+    # first the job through the default launcher, alone: it compiles every program of the job into a
+    # fresh compilation cache. The launcher's jobs below run at once and JAX's cache has no
+    # cross-process lock, so they must only read it: they need no program the single run did not
+    # write (the same job; c is a traced argument, and the bad job stops before the search), an entry
+    # is never rewritten, and without a size limit a read writes nothing.
+    cache = tmp_path / "jit"
+    single = tmp_path / "single"
+    res = _jaxhybrid(["run", *tiny, "optimizer.c=3", f"hydra.run.dir={single}"], cwd=tmp_path, cache=cache)
+    assert res.returncode == 0, res.stderr[-3000:]
+    ref = json.loads((single / "metrics.json").read_text())
+    written = sorted(p.relative_to(cache) for p in cache.rglob("*"))
+    assert written
+
     sweep_dir = tmp_path / "multirun"
     # two tiny jobs, one of them with a bad setting: the other must finish all the same
     res = _jaxhybrid(["run", "-m", "hydra/launcher=submitit_local", *tiny, "optimizer.c=3,-1",
-                      f"hydra.sweep.dir={sweep_dir}"], cwd=tmp_path)
+                      f"hydra.sweep.dir={sweep_dir}"], cwd=tmp_path, cache=cache)
     # the sweep ran to its end, and its exit status says a job failed, naming that job's folder
     assert res.returncode == 1, res.stderr[-3000:]
     assert "1 job(s) of the multirun failed" in res.stderr
@@ -67,12 +79,9 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     assert "method.c" in (bad / "error.txt").read_text() and "method.c" in (bad / "run.log").read_text()
     assert str(bad) in res.stderr and str(good) not in res.stderr
     assert list((sweep_dir / ".submitit").glob("*/*_log.out"))  # submitit's own per-job logs
+    assert sorted(p.relative_to(cache) for p in cache.rglob("*")) == written  # the jobs only read the cache
 
-    # the same job through the default launcher gives the same result (CPU: bitwise)
-    single = tmp_path / "single"
-    res = _jaxhybrid(["run", *tiny, "optimizer.c=3", f"hydra.run.dir={single}"], cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-3000:]
-    ref = json.loads((single / "metrics.json").read_text())
+    # the same job through the default launcher gave the same result (CPU: bitwise)
     for name in ("hybrid", "theta0"):
         for k in ("cost", "goal_error_mm", "joint_rms_to_demo_mean_deg"):
             np.testing.assert_array_equal(metrics["methods"][name][k], ref["methods"][name][k], err_msg=f"{name}.{k}")
