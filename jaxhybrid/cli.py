@@ -227,6 +227,22 @@ def run_command(cfg: dict, out_dir, progress=print) -> dict:
     return adapt_goals(cfg, out_dir, progress)
 
 
+#: Methods that fuse hand positions only (a full-pose task runs without them, saying so).
+POSITION_ONLY = ("fusion",)
+
+
+def position_only_methods(policy, methods, key: str) -> tuple:
+    """``methods`` without the position-only ones when ``policy`` is a full-pose policy (logged)."""
+    methods = tuple(methods)
+    if not policy.orientation:
+        return methods
+    dropped = [m for m in methods if m in POSITION_ONLY]
+    if dropped:
+        log.warning("%s: %s fuse(s) hand positions only: left out of this full-pose task (joint_prior or "
+                    "hybrid_residual adapt the orientation too)", key, ", ".join(dropped))
+    return tuple(m for m in methods if m not in POSITION_ONLY)
+
+
 def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     """Fit on the configured demos, then run every method of ``cfg["methods"]`` towards ``task.goals``."""
     import time
@@ -252,7 +268,8 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     num_steps = int(policy.model.joint.phase.shape[0])
     trajectories = {"goals": goals, "time_s": np.arange(num_steps) * float(policy.model.joint.params.dt),
                     "joint_names": np.asarray(robot.joint_names)}
-    for name in cfg["methods"]:
+    run_methods = position_only_methods(policy, cfg["methods"], "methods")
+    for name in run_methods:
         t0 = time.perf_counter()
         res = policy.adapt(goals, jax.random.key(int(cfg["seed"])), method=name, goal_quat=gqs)
         wall = time.perf_counter() - t0
@@ -277,11 +294,11 @@ def adapt_goals(cfg: dict, out_dir, progress=print) -> dict:
     policy.save(out / "policy.npz", overwrite=True)  # the run folder is claimed by this run
     import json
 
-    write_trajectories(out, trajectories, cfg["methods"])
+    write_trajectories(out, trajectories, run_methods)
     if cfg.get("figures", True):
         metrics["figures"] = run_figures(out, robot, policy, demos, trajectories, cfg["task"]["name"], progress)
     if cfg.get("media", True):
-        metrics["media"] = run_video(out, robot, trajectories, cfg["methods"], progress)
+        metrics["media"] = run_video(out, robot, trajectories, run_methods, progress)
     _atomic_text(out / "metrics.json", json.dumps(metrics, indent=2, default=float))
     progress(f"[metrics] written {out / 'metrics.json'}; trajectories in {out / 'trajectories.npz'} (+ CSV)")
     progress(results_table(metrics))
@@ -424,7 +441,7 @@ def evaluate_command(cfg: dict, out_dir, progress=print) -> dict:
              f"tau {policy.info['tau']:.2f} s")
     from jaxhybrid.app import progress as progress_
 
-    methods = tuple(cfg["evaluate"]["methods"])
+    methods = position_only_methods(policy, cfg["evaluate"]["methods"], "evaluate.methods")
     with progress_.bar(1 + len(methods), "leave-one-out (fit, then methods)", unit="stage") as bar:
         def say(line: str) -> None:  # one line per stage of leave_one_out: the folds' fit, then each method
             progress(line)

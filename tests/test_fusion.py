@@ -157,3 +157,18 @@ def test_limits_are_enforced_where_the_path_asks_beyond_them():
         flagged = policy.adapt(far, method="fusion")
     assert not bool(flagged.reached) and float(flagged.goal_error) > policy.config.goal_tolerance
     assert int(flagged.num_beyond_limits) == 0
+
+
+def test_full_pose_runs_leave_fusion_out_by_name(caplog):
+    """fusion fuses positions only: a full-pose evaluate/run drops it with a warning naming the key;
+    a position policy keeps every method."""
+    import logging
+    from types import SimpleNamespace
+
+    from jaxhybrid import cli
+
+    with caplog.at_level(logging.WARNING, logger="jaxhybrid"):
+        got = cli.position_only_methods(SimpleNamespace(orientation=True), ["fusion", "joint_prior"], "evaluate.methods")
+    assert got == ("joint_prior",)
+    assert "evaluate.methods" in caplog.text and "fusion" in caplog.text
+    assert cli.position_only_methods(SimpleNamespace(orientation=False), ["fusion", "theta0"], "methods") == ("fusion", "theta0")
