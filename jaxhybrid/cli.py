@@ -154,7 +154,11 @@ def make_policy(cfg: dict, robot, demos):
     orientation = bool(task.get("orientation", False))
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]),
                                        orientation_weight=float(task.get("orientation_weight", 0.5)) if orientation else None)
-    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=EMConfig(max_iter=int(c["em_max_iter"]), tol=float(c["em_tol"])),
+    try:
+        em = EMConfig(max_iter=c["em_max_iter"], tol=c["em_tol"])
+    except InvalidInputError as exc:  # name the command line's key, not the dataclass field
+        raise InvalidInputError(f"cost.em_{exc.field}", str(exc).split(": ", 1)[-1]) from None
+    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=em,
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
                                   exact_endpoint=bool(c["exact_endpoint"]),
                                   goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)),

@@ -406,3 +406,14 @@ def test_exported_program_files_cannot_reach_other_code_through_a_dotted_name():
     tree = jax.tree_util.tree_structure(RolloutResult(*range(len(RolloutResult._fields))))
     blob = _TreeUnpickler(io.BytesIO(pickle.dumps({"exported": b"x", "out_tree": tree}))).load()
     assert blob["out_tree"] == tree
+
+
+@pytest.mark.parametrize("key,value", [("em_tol", -1.0), ("em_tol", "1e-3x"), ("em_max_iter", 0)])
+def test_the_em_settings_are_refused_under_their_command_line_key(key, value):
+    from jaxhybrid import cli
+    from jaxhybrid.app.config import defaults
+
+    cfg = defaults()
+    cfg["cost"][key] = value
+    with pytest.raises(InvalidInputError, match=f"cost.{key}"):
+        cli.make_policy(cfg, None, None)
