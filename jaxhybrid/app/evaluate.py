@@ -42,6 +42,7 @@ import csv
 import json
 import os
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -51,7 +52,7 @@ import numpy as np
 from jaxhybrid.methods import hybrid
 from jaxhybrid.methods import registry as _methods
 from jaxhybrid._files import atomic_write
-from jaxhybrid.errors import InvalidInputError
+from jaxhybrid.errors import GoalNotReachedWarning, InvalidInputError
 
 REFERENCES = ("mean_of_demos", "joint_pdmp")
 SCORES = ("E_q_deg", "E_q_norm_rad", "E_g_mm", "final_posture_deg", "path_rms_mm", "samples_beyond_limits",
@@ -78,11 +79,31 @@ _fk_batch = jax.jit(lambda kin, q: jax.vmap(kin.fk)(q))
 _fk_pose_batch = jax.jit(lambda kin, q: jax.vmap(kin.fk_pose)(q))
 
 
+def fold_time_bases(policy, demos):
+    """(M,) tau and dt of each fold's DMPs: from that fold's training demos only, when the policy took
+    tau from the data (the mean recorded duration; dt keeps the policy's N samples); else the policy's own."""
+    from jaxhybrid.app.policy import _durations
+
+    tau, dt = float(policy.model.joint.params.tau), float(policy.model.joint.params.dt)
+    m = demos.cartesian.shape[0]
+    if policy.info.get("tau_source") != "mean demonstration duration":
+        return np.full(m, tau), np.full(m, dt)
+    durations = _durations(demos)
+    taus = np.array([np.mean(np.delete(durations, k)) for k in range(m)])
+    return taus, taus * (dt / tau)
+
+
 def fit_folds(policy, demos):
-    """All M leave-one-out models in one compiled call (leading axis M), with the EM diagnostics."""
+    """All M leave-one-out models in one compiled call (leading axis M), with the EM diagnostics.
+
+    Nothing of the held-out demonstration enters its fold's model: the DMPs' tau and dt come from the
+    fold's training demos (:func:`fold_time_bases`), as do the GMMs and the demonstrations' means."""
     pose = policy.orientation
     dtype = policy.model.q_start.dtype
-    p_cart, p_joint = policy.model.cart.params, policy.model.joint.params
+    p_cart0, p_joint0 = policy.model.cart.params, policy.model.joint.params
+    taus, dts = (jnp.asarray(a, dtype) for a in fold_time_bases(policy, demos))
+    p_carts = jax.vmap(lambda t, d: p_cart0._replace(tau=t, dt=d))(taus, dts)
+    p_joints = jax.vmap(lambda t, d: p_joint0._replace(tau=t, dt=d))(taus, dts)
     starts = jnp.asarray(np.asarray(demos.joints)[:, 0], dtype)
     lower, upper = policy.model.lower, policy.model.upper
     kw = dict(num_components=policy.config.num_components, em_config=policy.config.em)
@@ -92,15 +113,15 @@ def fit_folds(policy, demos):
         cart, joints = fold_arrays(demos)
         x_starts = _fk_batch(policy.kin, starts)
         fit = jax.jit(jax.vmap(
-            lambda c, j, q, x: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper, policy.params.d_floor,
-                                                       **kw)))
-        return fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
+            lambda pc, pj, c, j, q, x: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper, policy.params.d_floor,
+                                                               **kw)))
+        return fit(p_carts, p_joints, jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
     cart, joints, quats = fold_arrays(demos._replace(quats=_pose_quats(policy, demos)), quats=True)
     x_starts, quat_starts = _fk_pose_batch(policy.kin, starts)
     fit = jax.jit(jax.vmap(
-        lambda c, j, q, x, qu, q0: hybrid.fit_model_arrays(p_cart, p_joint, c, j, q, x, lower, upper,
-                                                           policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
-    models, infos = fit(jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts,
+        lambda pc, pj, c, j, q, x, qu, q0: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper,
+                                                                   policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
+    models, infos = fit(p_carts, p_joints, jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts,
                         jnp.asarray(quats, dtype), quat_starts)
     cone = getattr(policy, "cone", None)
     if cone is not None:  # each fold's constraint from its own training demos (eager: flags and a mean)
@@ -230,6 +251,14 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
         w_s = time.perf_counter() - t0
         out = jax.tree.map(np.asarray, jax.device_get(out))
         sc = score(out.q, out.ee, held_q[:, None], held_x[:, None], goals[:, None], lower, upper)
+        reached = np.asarray(out.reached if out.reached is not None
+                             else out.goal_error <= policy.config.goal_tolerance, bool)
+        sc["reached"] = reached.astype(float)  # (M, S): 1 where the goal was reached (as adapt's ``reached``)
+        if not reached.all():
+            missed = sorted({names[k] for k in np.argwhere(~reached)[:, 0]})
+            warnings.warn(f"{name}: the goal was not reached on {int((~reached).sum())} of {reached.size} runs "
+                          f"(folds {', '.join(missed)}); their scores are kept, with reached = 0",
+                          GoalNotReachedWarning, stacklevel=2)
         init = out.initial_cost
         sc["cost_ratio"] = np.where(np.abs(init) > 0, out.cost.total / np.where(init == 0, 1, init), 1.0)
         if pose:
@@ -320,11 +349,12 @@ def write_results(result: dict, out_dir, *, figure: bool = True, title: str = ""
     _atomic_text(out / "metrics.json", json.dumps(doc, indent=2))
     first = result["folds"][0]["methods"] if result["folds"] else {}
     extra = [s for s in POSE_SCORES if any(s in sc for sc in first.values())]
-    rows = [["fold", "method", "seed", *SCORES, *extra]]
+    rows = [["fold", "method", "seed", *SCORES, *extra, "reached"]]
     for fold in result["folds"]:
         for meth, sc in fold["methods"].items():
             for r in range(len(sc["E_q_deg"])):
-                rows.append([fold["name"], meth, r, *[sc[s][r] for s in SCORES], *[sc[s][r] for s in extra]])
+                reached = int(sc["reached"][r]) if "reached" in sc else ""  # the references have no goal
+                rows.append([fold["name"], meth, r, *[sc[s][r] for s in SCORES], *[sc[s][r] for s in extra], reached])
     import io
 
     buf = io.StringIO()
