@@ -73,6 +73,10 @@ def child(cache: str) -> dict:
     for name, (fn, args) in experiment.stage_functions(st).items():
         measure(name, lambda: compile_exported(fn, args, name=name, key=experiment.program_key(st.cfg),
                                                folder=experiment.export_folder())[0])
+    # the registry methods the command runs beside the paper's (the recommended fusion): compiled and run
+    # over the goals in the evaluation stage (their run is well under a second)
+    measure("registry methods (" + ", ".join(m for m in experiment.REGISTRY_METHODS if m in cfg["methods"]) + ")",
+            lambda: experiment.registry_methods(st))
     total = {k: sum(s.get(k, 0.0) for s in stages.values()) for k in
              ("wall_s", "cpu_s", "backend_compile_duration", "jaxpr_trace_duration", "jaxpr_to_mlir_module_duration",
               "cache_hits", "cache_misses")}
