@@ -65,6 +65,8 @@ def main(argv=None):
     parser.add_argument("--mjx-max-H", type=int, default=16, help="largest H timed with MJX")
     parser.add_argument("--variants", nargs="+", choices=["batch-last", "vmap"], default=["batch-last", "vmap"],
                         help="chain variants to time (MJX always runs vmap)")
+    parser.add_argument("--unroll", choices=["auto", "rolled", "unrolled", "both"], default="auto",
+                        help="the chain walk over the joints: the backend's default, a loop, fully unrolled, or both")
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
@@ -90,12 +92,19 @@ def main(argv=None):
         yield f"{tag}/vmap", jax.vmap(lambda th: ik.ik_pass(kin, q0, path, th, nsp, phase, dt, params,
                                                             store_trajectory=False))
 
+    from jaxhybrid.kinematics import chain as _chain
+
     backends = []
     if args.backend in ("chain", "both"):
-        backends.append(("chain", kin_chain))
+        modes = {"auto": [None], "rolled": [1], "unrolled": [True], "both": [1, True]}[args.unroll]
+        for mode in modes:
+            tag = "chain" if mode is None else f"chain-{'unrolled' if mode is True else 'rolled'}"
+            backends.append((tag, kin_chain, mode))
     if args.backend in ("mjx", "both"):
-        backends.append(("mjx", robot.mjx()))
-    for tag, kin in backends:
+        backends.append(("mjx", robot.mjx(), None))
+    default_unroll = _chain.joint_unroll
+    for tag, kin, mode in backends:
+        _chain.joint_unroll = default_unroll if mode is None else (lambda mode=mode: mode)
         for h in args.H:
             if tag == "mjx" and h > args.mjx_max_H:
                 continue
@@ -103,13 +112,13 @@ def main(argv=None):
             for name, fn in variants(kin, tag):
                 if tag == "mjx" and name.endswith("batch-last"):
                     continue  # MJX falls back to vmap
-                if tag == "chain" and name.split("/")[1] not in args.variants:
+                if tag.startswith("chain") and name.split("/")[1] not in args.variants:
                     continue
                 t = time.perf_counter()
                 compiled = jax.jit(fn).lower(thetas).compile()
                 comp = time.perf_counter() - t
                 res = compiled(thetas)
-                run = _median_time(lambda: compiled(thetas), args.runs if tag == "chain" else 1)
+                run = _median_time(lambda: compiled(thetas), args.runs if tag.startswith("chain") else 1)
                 row = dict(variant=name, H=h, compile_s=comp, run_s=run, us_per_step=run / (n - 1) * 1e6,
                            ns_per_rollout_step=run / (n - 1) / h * 1e9,
                            max_final_error_m=float(jnp.max(res.final_error)))

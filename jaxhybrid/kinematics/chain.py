@@ -141,6 +141,14 @@ def _expand(x, ndim: int):
     return jnp.reshape(x, jnp.shape(x) + (1,) * ndim)
 
 
+def joint_unroll():
+    """How far the walk over the joints is unrolled: not at all on a CPU (the program then does not grow
+    with D: compile time), fully on an accelerator, where each loop step is a kernel launch (on an H200 the
+    rolled walk made the batched IK pass 8-12x slower than the earlier fully unrolled code; compared
+    rolled against unrolled by ``experiments/benchmarks/bench_ik.py --unroll both``)."""
+    return 1 if jax.default_backend() == "cpu" else True
+
+
 def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
     r"""Every joint's world axis and anchor and the end-effector point at ``q`` (D, *B).
 
@@ -175,7 +183,8 @@ def chain_frames(kin: ChainKinematics, q: jax.Array) -> ChainFrames:
 
     eye = jnp.broadcast_to(_expand(jnp.eye(3, dtype=dtype), nb), (3, 3) + batch)
     zero = jnp.zeros((3,) + batch, dtype)
-    (rot, pos), (axes, anchors) = jax.lax.scan(body, (eye, zero), (rot_c, pos_c, cos, sin, q, hinge))
+    (rot, pos), (axes, anchors) = jax.lax.scan(body, (eye, zero), (rot_c, pos_c, cos, sin, q, hinge),
+                                               unroll=joint_unroll())
     ee_pos = pos + _rotate(rot, _expand(jnp.asarray(kin.ee_local, dtype), nb))
     return ChainFrames(axes=axes, anchors=anchors, rot=rot, pos=pos, ee_pos=ee_pos)
 
