@@ -40,7 +40,7 @@ def main(path):
         s = sec.get(name)
         if not s:
             continue
-        rows = s.get("result", {}).get("rows") or s.get("rows_printed") or []
+        rows = [r for r in (s.get("result", {}).get("rows") or s.get("rows_printed") or []) if "variant" in r]  # not the env line
         print(f"{name} (rc={s.get('rc')}):\n\n| variant | H | compile s | run ms | us/step | ns/rollout-step |\n|---|---|---|---|---|---|")
         for r in rows:
             print(f"| {r['variant']} | {r['H']} | {r['compile_s']:.2f} | {r['run_s'] * 1e3:.2f} | {r['us_per_step']:.2f} | "
