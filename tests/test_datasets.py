@@ -133,7 +133,10 @@ def test_shipped_files_are_declared_and_match_the_shared_copy(shared_data):
     for name in names + ["README.md"]:
         assert (folder / name).is_file()
     cfg = tomllib.loads((_ROOT / "pyproject.toml").read_text())
-    assert "jaxhybrid.data.sawyer_pouring" in cfg["tool"]["setuptools"]["packages"]
+    from setuptools import find_packages
+
+    found = find_packages(str(_ROOT), **cfg["tool"]["setuptools"]["packages"]["find"])
+    assert "jaxhybrid.data.sawyer_pouring" in found  # the package finder ships the data package
     patterns = cfg["tool"]["setuptools"]["package-data"]["jaxhybrid.data.sawyer_pouring"]
     import fnmatch
 

@@ -12,7 +12,7 @@ File layout: every array under its own name (``search/theta``, ``gradient/trace/
 Examples:
     >>> import tempfile, numpy as np
     >>> from pathlib import Path
-    >>> from jaxhybrid import checkpoint
+    >>> from jaxhybrid.app import checkpoint
     >>> h = checkpoint.config_hash({"seed": 0})
     >>> path = Path(tempfile.mkdtemp()) / "checkpoint.npz"
     >>> _ = checkpoint.save(path, h, {"search/theta": np.zeros(3)}, {"search": {"chunk": 1}})

@@ -10,7 +10,7 @@ answered within a fraction of a second instead of after the compiled call return
 is a daemon thread: after an interrupt the caller leaves it behind and the process exits.
 
 Examples:
-    >>> from jaxhybrid import progress
+    >>> from jaxhybrid.app import progress
     >>> progress.call(lambda a, b: a + b, 2, 3)
     5
     >>> with progress.bar(4, "updates") as b:

@@ -30,7 +30,8 @@ Examples:
     Your own robot and demonstrations (here a planar arm, demos written in the plain HDF5 layout):
 
     >>> import tempfile, numpy as np
-    >>> from jaxhybrid.demos.demonstrations import DemoSource, Demonstrations, load_demos, save_hdf5
+    >>> from jaxhybrid.demos.demonstrations import Demonstrations
+    >>> from jaxhybrid.demos.loading import DemoSource, load_demos, save_hdf5
     >>> from jaxhybrid.kinematics.robot import planar_arm
     >>> robot = planar_arm(3)
     >>> q = [np.linspace([0.1, 0.4, 0.4], [0.6, 0.2, 0.9], n) for n in (40, 55)]
