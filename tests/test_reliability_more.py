@@ -367,4 +367,8 @@ def test_two_runs_in_the_same_second_get_different_run_folders():
     stamp = [d.rsplit("_", 1)[0] for d in dirs]
     assert dirs[0] != dirs[1], dirs
     assert len(dirs[0].rsplit("_", 1)[1]) == 8  # <date>_<random id>
-    assert stamp[0] == stamp[1] or stamp[0][:-2] == stamp[1][:-2]  # same second (or a second boundary)
+    assert dirs[0].rsplit("_", 1)[1] != dirs[1].rsplit("_", 1)[1]  # the ids differ, whatever the clock says
+    import datetime
+
+    when = [datetime.datetime.strptime(st.rsplit("/", 1)[1], "%Y-%m-%d_%H-%M-%S") for st in stamp]
+    assert abs((when[1] - when[0]).total_seconds()) < 30  # composed moments apart (a loaded machine takes seconds)
