@@ -46,7 +46,7 @@ def test_readme_is_a_short_users_page_without_issue_numbers():
     assert not re.search(r"\bissues? ?#?\d+", text, re.I)
     assert "<!-- methods-table -->" in text and "<!-- /methods-table -->" in text
     table = text.split("<!-- methods-table -->")[1].split("<!-- /methods-table -->")[0]
-    for method in ("hybrid", "hybrid_residual", "theta0", "joint_prior", "joint_dmp0"):
+    for method in ("fusion", "hybrid", "hybrid_residual", "theta0", "joint_prior", "joint_dmp0"):
         assert f"`{method}`" in table
     # every term of the methods table is defined before the table
     before = text.split("<!-- methods-table -->")[0]
