@@ -151,11 +151,10 @@ def mahalanobis(d, cov):
 def candidates(model: hybrid.HybridModel):
     """The branches tried: (B, D) demonstrated start and (B, D) final postures (their means first, then
     every demonstration's own), and (B,) whether each is a real demonstration (padded copies are not)."""
-    w = jnp.where(model.demo_weight > 0, model.demo_weight, 0.0)
-    mean_start = jnp.sum(w[:, None] * jnp.where(w[:, None] > 0, model.q_demos[:, 0], 0.0), 0) / jnp.sum(w)
+    mean_start = hybrid._demo_mean(model.q_demos[:, 0], model.demo_weight)
     starts = jnp.concatenate([mean_start[None], model.q_demos[:, 0]], axis=0)
     finals = jnp.concatenate([model.q_final_mean[None], model.q_demos[:, -1]], axis=0)
-    valid = jnp.concatenate([jnp.ones((1,), bool), w > 0])
+    valid = jnp.concatenate([jnp.ones((1,), bool), model.demo_weight > 0])
     return starts, finals, valid
 
 

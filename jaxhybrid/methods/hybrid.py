@@ -290,9 +290,8 @@ def _demo_cov(a, demo_weights):
     """(..., K, K) weighted covariance over the leading demo axis of ``a`` (M, ..., K) (weight 0: ignored)."""
     w = jnp.ones(a.shape[:1], a.dtype) if demo_weights is None else jnp.asarray(demo_weights, a.dtype)
     w = jnp.where(w > 0, w, 0.0)
-    w = w / jnp.sum(w)
-    d = a - jnp.sum(w.reshape((-1,) + (1,) * (a.ndim - 1)) * a, axis=0)[None]
-    return jnp.einsum("m,m...i,m...j->...ij", w, d, d)
+    d = jnp.where((w > 0).reshape((-1,) + (1,) * (a.ndim - 1)), a - _demo_mean(a, demo_weights)[None], 0.0)
+    return jnp.einsum("m,m...i,m...j->...ij", w / jnp.sum(w), d, d)
 
 
 def _conditional_deviation(aff: AffineRollout, demos):
