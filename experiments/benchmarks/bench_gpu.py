@@ -3,6 +3,14 @@ backend, then timed), ``bench_ik.py`` (chain, MJX) and ``bench_hybrid.py`` (chai
 
     python experiments/benchmarks/bench_gpu.py --out $OUT --budget 560 \
         --sections env pallas_check pallas_ik hybrid bench_ik_chain bench_ik_mjx
+    python experiments/benchmarks/bench_gpu.py --out $OUT --budget 300 --sections env hybrid_cost
+
+``hybrid_cost`` (issue 22, not in the default sections) runs ``bench_hybrid.py --backend pallas
+--pallas-cost xla fused split --goals 1 1024 --updates 250``: the whole optimisation with the cost as XLA
+and with the cost inside the kernels (:mod:`jaxhybrid.kinematics.pallas_cost`), in one process
+(``--hybrid-cost-modes`` picks the modes; ``--smoke``: 1 goal, 3 rollouts, 2 updates). Before that it
+checks on the device one update's cost parts of every mode against the chain backend's XLA cost (paper
+model, 700 steps, 33 rollouts; relative 1e-4 on total, J_e, J_l, J_s), and exits non-zero if one fails.
 
 Each section writes its JSON under ``--out`` as soon as it ends; a section is skipped (and listed
 as such) when the remaining time budget is too small for it. The existing benchmarks run as
@@ -336,6 +344,72 @@ def pallas_ik_section(budget, runs=5):
                 rows=rows), (bl, nw)
 
 
+COST_RTOL = 1e-4  # hybrid_cost check: each cost part vs the chain backend's XLA cost, relative
+
+
+def hybrid_cost_check(kernel_opts, modes):
+    """The cost inside the kernel against the XLA cost on the device, before the timing: one update's costs
+    (``hybrid.batch_cost_parts``) of the paper's COMAN model (700 steps, H = 33 rollouts) on the chain backend
+    vs the Pallas backend with each ``cost_kernel`` of ``modes``; a mode passes when total, J_e, J_l and J_s are
+    all within a relative COST_RTOL of the float32 chain's, or all within COST_RTOL of the chain backend in
+    float64 on the same inputs. Every row gives its distance to that float64 chain (``*_vs_f64``; the chain
+    row: float32's own error, which on a GPU includes TF32 in the XLA cost's einsum)."""
+    from hybrid_setup import _setup
+    from jaxhybrid.methods import hybrid
+    from jaxhybrid.paper.experiment import make_nullspace
+
+    cfg, (robot, kin, _, _, _, model, _, params, hconfig) = _setup()
+    nspace = make_nullspace(cfg["nullspace"], robot)
+    problem = hybrid.make_problem(model, jnp.asarray(np.asarray(cfg["task"]["demo_goal"]) + 0.02, jnp.float32), hconfig)
+    h = 3 if SMOKE else 33
+    thetas = jnp.asarray(1e-2 * np.random.default_rng(0).standard_normal((h, nspace.num_params)), jnp.float32)
+    parts = ("total", "mismatch", "limits", "smoothness")
+    rows, ok, ref = [], True, None
+    try:  # the chain backend in float64 on the same (float32) inputs: how far float32 itself is
+        with _x64():
+            up = lambda tree: jax.tree_util.tree_map(  # noqa: E731
+                lambda x: jnp.asarray(np.asarray(x, np.float64)) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
+            r64 = jax.jit(lambda m, p, pr, th: hybrid.batch_cost_parts(kin, m, p, th, nspace, pr, hconfig))(
+                up(model), up(problem), up(params), up(thetas))
+            f64 = {f: np.asarray(getattr(r64, f)) for f in parts}
+    except Exception as e:  # noqa: BLE001
+        f64 = None
+        rows.append(dict(cost="chain64", error=f"{type(e).__name__}: {e}"[:2000]))
+    for mode in ["chain"] + [m for m in modes if m != "chain"]:
+        k = kin if mode == "chain" else PallasKinematics.from_chain(kin, cost_kernel=mode, **kernel_opts)
+        row = dict(cost=mode, steps=int(model.joint.phase.shape[0]), H=h)
+        try:
+            t = time.perf_counter()
+            lowered = jax.jit(lambda th: hybrid.batch_cost_parts(k, model, problem, th, nspace, params, hconfig)).lower(thetas)
+            row["trace_lower_s"] = time.perf_counter() - t
+            t = time.perf_counter()
+            compiled = lowered.compile()
+            row["compile_s"] = time.perf_counter() - t
+            out = jax.block_until_ready(compiled(thetas))
+            row["run_ms"] = _median(lambda: compiled(thetas), 3)[0] * 1e3
+            for f in parts:
+                b = np.asarray(getattr(out, f), np.float64)
+                if f64 is not None:
+                    row[f"max_rel_d_{f}_vs_f64"] = float(np.max(np.abs(b - f64[f]) / np.abs(f64[f])))
+                if mode != "chain":
+                    a = np.asarray(getattr(ref, f), np.float64)
+                    row[f"max_rel_d_{f}"] = float(np.max(np.abs(b - a) / np.abs(a)))  # vs the float32 chain
+            if mode == "chain":
+                ref = out
+            else:
+                # vs the float32 chain, or (where the XLA cost's own float32 error is larger: on a GPU its
+                # einsum of e^T P e runs in TF32 at the default matmul precision) vs the float64 chain
+                row["pass"] = bool(all(row[f"max_rel_d_{f}"] <= COST_RTOL for f in parts) or
+                                   (f64 is not None and all(row[f"max_rel_d_{f}_vs_f64"] <= COST_RTOL for f in parts)))
+                ok &= row["pass"]
+        except Exception as e:  # noqa: BLE001
+            row.update(error=f"{type(e).__name__}: {e}"[:2000], traceback=traceback.format_exc()[-3000:])
+            row["pass"] = ok = False
+        rows.append(row)
+        print(json.dumps({k_: v for k_, v in row.items() if k_ != "traceback"}), flush=True)
+    return dict(rtol=COST_RTOL, all_pass=bool(ok), rows=rows), ok
+
+
 def subprocess_section(cmd, timeout, out_json):
     t = time.perf_counter()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -365,6 +439,10 @@ def main():
     ap.add_argument("--hybrid-backends", nargs="+", default=["pallas", "chain"])
     ap.add_argument("--hybrid-goals", type=int, nargs="+", default=[1, 1024])
     ap.add_argument("--hybrid-updates", type=int, default=250)
+    ap.add_argument("--hybrid-cost-modes", nargs="+", default=["xla", "fused", "split"], choices=["xla", "fused", "split"],
+                    help="hybrid_cost: bench_hybrid --pallas-cost values")
+    ap.add_argument("--launch", type=int, nargs=2, default=None, metavar=("BLOCK_LANES", "NUM_WARPS"),
+                    help="kernel launch of the hybrid sections when pallas_ik does not run first (default 128 4)")
     ap.add_argument("--tag", default="gpu")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes (checks the script on a CPU)")
     ap.add_argument("--inject-kernel-dq", type=float, default=0.0,
@@ -377,13 +455,13 @@ def main():
     results = {"sections": {}}
     path = out / f"{args.tag}_results.json"
     ok = True
-    launch = (128, 4)
+    launch = tuple(args.launch) if args.launch else (128, 4)
 
     def save():
         path.write_text(json.dumps(results, indent=1, default=str))
 
     # minimum seconds each section needs to be started
-    need = dict(env=1, pallas_check=60, pallas_ik=60, hybrid=60, bench_ik_chain=45, bench_ik_mjx=40)
+    need = dict(env=1, pallas_check=60, pallas_ik=60, hybrid=60, hybrid_cost=60, bench_ik_chain=45, bench_ik_mjx=40)
     py = sys.executable
     for sec in args.sections:
         left = remaining(args.budget)
@@ -409,6 +487,21 @@ def main():
                        "--num-warps", str(launch[1])]
                 budget_here = remaining(args.budget) - (100 if "bench_ik_chain" in args.sections else 15)
                 results["sections"][sec] = subprocess_section(cmd, max(60, budget_here), tmp)
+            elif sec == "hybrid_cost":  # the cost in the kernel checked against the XLA cost, then timed vs it
+                check, good = hybrid_cost_check(dict(block_lanes=launch[0], num_warps=launch[1]),
+                                                ["split"] if SMOKE else args.hybrid_cost_modes)
+                ok &= good
+                tmp = out / f"_{sec}.json"
+                goals, updates = (["1"], "2") if SMOKE else (map(str, args.hybrid_goals), str(args.hybrid_updates))
+                cmd = [py, str(HERE / "bench_hybrid.py"), "--goals", *goals, "--updates", updates,
+                       "--repeats", "1" if SMOKE else "3", "--max-timed-s", "12", "--backend", "pallas",
+                       "--pallas-cost", *args.hybrid_cost_modes, "--out", str(tmp), "--block-lanes", str(launch[0]),
+                       "--num-warps", str(launch[1])]
+                if SMOKE:
+                    cmd += ["--rollouts", "3"]
+                budget_here = remaining(args.budget) - (100 if "bench_ik_chain" in args.sections else 15)
+                results["sections"][sec] = subprocess_section(cmd, max(60, budget_here), tmp)
+                results["sections"][sec].update(check=check, all_pass=check["all_pass"])
             elif sec == "bench_ik_chain":
                 tmp = out / "_bench_ik_chain.json"
                 cmd = [py, str(HERE / "bench_ik.py"), "--backend", "chain", "--runs", "3", "--H", "1", "16", "1024",
@@ -423,7 +516,7 @@ def main():
                 results["sections"][sec] = dict(error=f"unknown section {sec!r}")
         except Exception as e:  # noqa: BLE001
             results["sections"][sec] = dict(error=f"{type(e).__name__}: {e}", traceback=traceback.format_exc()[-3000:])
-            ok = False if sec == "pallas_check" else ok
+            ok = False if sec in ("pallas_check", "hybrid_cost") else ok
         results["sections"][sec]["section_wall_s"] = time.perf_counter() - t
         save()
     results["kernel_matches_chain"] = bool(ok)

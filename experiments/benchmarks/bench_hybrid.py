@@ -3,6 +3,12 @@
     python experiments/benchmarks/bench_hybrid.py --goals 1 8 --updates 10 --out hybrid_cpu.json
     python experiments/benchmarks/bench_hybrid.py --goals 1024 --updates 250      # the GPU figure
     python experiments/benchmarks/bench_hybrid.py --goals 1 1024 --updates 250 --backend pallas
+    python experiments/benchmarks/bench_hybrid.py --goals 1 1024 --updates 250 --backend pallas --pallas-cost xla fused
+
+``--pallas-cost`` (Pallas rows only): ``split`` = an IK kernel then a cost kernel with the steps spread
+over ``--cost-step-blocks`` programs (the default of the Pallas backend), ``fused`` = the IK pass and the
+cost's per-step increments in one kernel, ``xla`` = the kernel for the IK pass only, the cost as XLA
+(jaxhybrid.kinematics.pallas_cost). Several values give one row each in the same process.
 
 Reports compile time separately, the median wall time of ``--repeats`` runs after warm-up, and
 rollout-steps per second = B * (H + 1) * U * N / wall (N = 700 IK steps per rollout; the cost's
@@ -30,11 +36,15 @@ def main():
                     help="stop repeating once the timed runs of one size took this long (at least one run)")
     ap.add_argument("--block-lanes", type=int, default=128, help="Pallas: rollouts per kernel program")
     ap.add_argument("--num-warps", type=int, default=4, help="Pallas: warps per kernel program")
+    ap.add_argument("--pallas-cost", choices=["split", "fused", "xla"], nargs="+", default=["split"],
+                    help="Pallas: where the cost's per-step increments run (one row each)")
+    ap.add_argument("--cost-step-blocks", type=int, default=16, help="Pallas, --pallas-cost split: programs per lane block")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     rows = []
     for backend in args.backend:
-        rows += run_backend(args, backend)
+        for cost in (args.pallas_cost if backend == "pallas" else [None]):
+            rows += run_backend(args, backend, cost)
     env = env_info()
     env.update(device=str(jax.devices()[0]), platform=jax.default_backend(), jax=jax.__version__)
     result = {"env": env, "rows": rows}
@@ -43,8 +53,12 @@ def main():
             json.dump(result, fh, indent=2)
 
 
-def run_backend(args, backend):
-    opts = dict(block_lanes=args.block_lanes, num_warps=args.num_warps) if backend == "pallas" else {}
+def run_backend(args, backend, pallas_cost=None):
+    opts = {}
+    if backend == "pallas":
+        opts = dict(block_lanes=args.block_lanes, num_warps=args.num_warps, cost_kernel=pallas_cost)
+        if pallas_cost == "split":
+            opts["cost_step_blocks"] = args.cost_step_blocks
     optimise, center, num_steps = build(args.rollouts, args.updates, backend, **opts)
     rows = []
     for b in args.goals:

@@ -20,6 +20,8 @@ Selecting it:
   kernel; everything that takes a kinematics backend (``hybrid.batch_cost``, the goal search) then
   uses the kernel for its IK pass with no other change.
 * or call :func:`ik_pass_batch_pallas` directly.
+* The hybrid cost's per-step increments of a position task run in a Pallas kernel too (by default a
+  second kernel after the IK pass: :mod:`jaxhybrid.kinematics.pallas_cost`, :attr:`PallasKinematics.cost_kernel`).
 
 A :class:`PallasKinematics` holds its constants as static (hashable) data, so it stays concrete when
 passed through ``jax.jit`` as an argument. Under ``vmap`` (e.g. over goals) the call is not batched
@@ -55,6 +57,9 @@ BACKENDS = ("chain", "mjx", "pallas")
 
 _SUPPORTED_NULLSPACES = (ConstantVelocity, RBFVelocity, PostureAttractor)
 
+#: Values of :attr:`PallasKinematics.cost_kernel`.
+COST_KERNELS = ("fused", "split", "xla")
+
 
 def _tupleize(a) -> tuple:
     a = np.asarray(a, dtype=float)
@@ -81,6 +86,12 @@ class PallasKinematics:
         num_warps: warps per program (a power of two).
         interpret: ``None`` = interpret mode exactly when no GPU is the default backend (warns once);
             ``True`` forces it; ``False`` demands a GPU.
+        cost_kernel: how :func:`jaxhybrid.methods.hybrid.batch_cost_parts` computes the cost of a
+            position task with this backend (:mod:`jaxhybrid.kinematics.pallas_cost`): ``"split"``
+            (default; the IK kernel, then a cost kernel with each lane's steps spread over
+            ``cost_step_blocks`` programs), ``"fused"`` (the IK pass and the cost's per-step increments
+            in one kernel, one launch) or ``"xla"`` (the kernel for the IK pass only, the cost as XLA).
+        cost_step_blocks: programs per block of lanes of the ``"split"`` cost kernel (an integer >= 1).
     """
 
     frame_rot: tuple
@@ -93,6 +104,8 @@ class PallasKinematics:
     block_lanes: int = 128
     num_warps: int = 4
     interpret: bool | None = None
+    cost_kernel: str = "split"
+    cost_step_blocks: int = 16
 
     #: Read by :func:`jaxhybrid.kinematics.ik.ik_pass_batch` to dispatch to the kernel.
     backend: ClassVar[str] = "pallas"
@@ -102,6 +115,11 @@ class PallasKinematics:
         _check_pow2("num_warps", self.num_warps)
         if self.interpret not in (None, True, False):
             raise InvalidInputError("interpret", f"must be None, True or False, got {self.interpret!r}")
+        if self.cost_kernel not in COST_KERNELS:
+            raise InvalidInputError("cost_kernel", f"must be one of {', '.join(COST_KERNELS)}, got {self.cost_kernel!r}")
+        steps = self.cost_step_blocks
+        if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
+            raise InvalidInputError("cost_step_blocks", f"must be an integer >= 1, got {steps!r}")
         bad = [t for t in self.joint_types if t not in ("hinge", "slide")]
         if bad:
             raise InvalidInputError("joint_types", f"only hinge and slide joints are supported, got {bad}")
@@ -119,7 +137,7 @@ class PallasKinematics:
                    tuple(chain.joint_names), **options)
 
     def replace(self, **changes) -> "PallasKinematics":
-        """A copy with other kernel options (``block_lanes``, ``num_warps``, ``interpret``)."""
+        """A copy with other kernel options (``block_lanes``, ``num_warps``, ``interpret``, ``cost_kernel``, ...)."""
         return dataclasses.replace(self, **changes)
 
     @property
@@ -193,7 +211,7 @@ def _resolve_interpret(interpret) -> bool:
             return False
         if not _warned_interpret:
             warnings.warn(f"Pallas IK backend on '{platform}': running the kernel in Pallas interpret mode "
-                          "(correct but slow; the chain backend is the fast path off a GPU)", stacklevel=3)
+                          "(correct but slow; the chain backend is the fast path off a GPU)", stacklevel=4)
             _warned_interpret = True
         return True
     if not interpret and platform != "gpu":
@@ -358,45 +376,76 @@ class _Static:
     interpret: bool
 
 
-def _make_kernel(st: _Static, num_steps: int, per_lane_seq: bool, dtype):
+def _consts(kin: PallasKinematics) -> tuple:
+    """The chain constants that :func:`_fk_jac` folds in at trace time."""
+    return kin.frame_rot, kin.frame_pos, kin.ee_local, kin.joint_types
+
+
+def _read_lanes(st: _Static, lane_ref):
+    """Per-lane inputs of one block (rows as packed by :func:`_pack_inputs`): q0 (D), theta (P), dt, IKParams."""
+    d, p = st.kin.num_dofs, st.nullspace.num_params
+    q = [lane_ref[i, :] for i in range(d)]
+    theta = [lane_ref[d + j, :] for j in range(p)]
+    dt, damping, threshold = (lane_ref[d + p + k, :] for k in range(3))
+    return q, theta, dt, IKParams(damping, threshold)
+
+
+def _seq_loader(seq_ref, per_lane_seq: bool):
+    """``load(n)`` -> [path_n (3 entries), phase_n]: per-lane rows or shared scalars."""
+
+    def load(n):
+        if per_lane_seq:
+            return [seq_ref[4 * n + k, :] for k in range(4)]
+        return [seq_ref[4 * n + k] for k in range(4)]
+
+    return load
+
+
+def _ik_loop(st: _Static, num_steps: int, q, theta, dt, params: IKParams, load, zero):
+    """The IK pass of one block of lanes, steps 1..N-1 (a ``fori_loop``; the kernel's loop).
+
+    Returns (q_final (D lane vectors), min_sigma, max_err2, max_viol, max_lam2).
+    """
     kin, ns = st.kin, st.nullspace
-    d, p, bh = kin.num_dofs, ns.num_params, kin.block_lanes
-    consts = (kin.frame_rot, kin.frame_pos, kin.ee_local, kin.joint_types)
+    d, dtype = kin.num_dofs, zero.dtype
+    consts = _consts(kin)
     lower, upper = kin.lower_, kin.upper_
 
+    def body(n, carry):
+        q, prev, min_sigma, max_err2, max_viol, max_lam2 = carry
+        tx, ty, tz, s = load(n)
+        target = (tx, ty, tz)
+        pos, jac = _fk_jac(consts, list(q))
+        pos = [x + zero if isinstance(x, float) else x for x in pos]
+        err2 = sum((pos[k] - prev[k]) ** 2 for k in range(3))
+        r = [target[k] - pos[k] for k in range(3)] if st.feedback else [target[k] - prev[k] for k in range(3)]
+        v = _velocity(ns, theta, s, q, dtype)
+        dq, sigma, lam2 = _dls_lists(jac, r, v, dt, params, zero)
+        q_new = tuple(q[i] + dq[i] for i in range(d))
+        return (q_new, target, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
+                jnp.maximum(max_viol, _violation(q_new, lower, upper)), jnp.maximum(max_lam2, lam2))
+
+    prev0 = tuple(load(0)[:3])
+    init = (tuple(q), prev0, jnp.full(zero.shape, jnp.inf, dtype), zero, _violation(q, lower, upper), zero)
+    q, _, min_sigma, max_err2, max_viol, max_lam2 = jax.lax.fori_loop(1, num_steps, body, init)
+    return q, min_sigma, max_err2, max_viol, max_lam2
+
+
+def _store_rows(out_ref, rows, zero):
+    for i, row in enumerate(rows):
+        out_ref[i, :] = (row + zero if isinstance(row, float) else row).astype(zero.dtype)
+
+
+def _make_kernel(st: _Static, num_steps: int, per_lane_seq: bool, dtype):
+    consts, bh = _consts(st.kin), st.kin.block_lanes
+
     def kernel(lane_ref, seq_ref, out_ref):
-        q = [lane_ref[i, :] for i in range(d)]
-        theta = [lane_ref[d + j, :] for j in range(p)]
-        dt, damping, threshold = (lane_ref[d + p + k, :] for k in range(3))
-        params = IKParams(damping, threshold)
+        q, theta, dt, params = _read_lanes(st, lane_ref)
         zero = jnp.zeros((bh,), dtype)
-
-        def load(n):
-            if per_lane_seq:
-                return [seq_ref[4 * n + k, :] for k in range(4)]
-            return [seq_ref[4 * n + k] for k in range(4)]
-
-        def body(n, carry):
-            q, prev, min_sigma, max_err2, max_viol, max_lam2 = carry
-            tx, ty, tz, s = load(n)
-            target = (tx, ty, tz)
-            pos, jac = _fk_jac(consts, list(q))
-            pos = [x + zero if isinstance(x, float) else x for x in pos]
-            err2 = sum((pos[k] - prev[k]) ** 2 for k in range(3))
-            r = [target[k] - pos[k] for k in range(3)] if st.feedback else [target[k] - prev[k] for k in range(3)]
-            v = _velocity(ns, theta, s, q, dtype)
-            dq, sigma, lam2 = _dls_lists(jac, r, v, dt, params, zero)
-            q_new = tuple(q[i] + dq[i] for i in range(d))
-            return (q_new, target, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
-                    jnp.maximum(max_viol, _violation(q_new, lower, upper)), jnp.maximum(max_lam2, lam2))
-
-        prev0 = tuple(load(0)[:3])
-        init = (tuple(q), prev0, jnp.full((bh,), jnp.inf, dtype), zero, _violation(q, lower, upper), zero)
-        q, _, min_sigma, max_err2, max_viol, max_lam2 = jax.lax.fori_loop(1, num_steps, body, init)
+        q, min_sigma, max_err2, max_viol, max_lam2 = _ik_loop(st, num_steps, q, theta, dt, params,
+                                                              _seq_loader(seq_ref, per_lane_seq), zero)
         pos, _ = _fk_jac(consts, list(q))
-        rows = list(q) + [x + zero if isinstance(x, float) else x for x in pos] + [min_sigma, max_err2, max_viol, max_lam2]
-        for i, row in enumerate(rows):
-            out_ref[i, :] = row.astype(dtype)
+        _store_rows(out_ref, list(q) + pos + [min_sigma, max_err2, max_viol, max_lam2], zero)
 
     return kernel
 
@@ -430,8 +479,9 @@ def _pallas_call(st: _Static, lane_in, seq, num_steps: int):
     )(lane_in, seq)
 
 
-def _impl(st: _Static, q0, path, thetas, phase, dt, damping, threshold):
-    """Unbatched call: q0 (D,)|(H,D), path (N,3)|(H,N,3), thetas (H,P), phase (N,)|(H,N), scalars ()|(H,)."""
+def _pack_inputs(st: _Static, q0, path, thetas, phase, dt, damping, threshold):
+    """The kernel's inputs: per-lane rows (D + P + 3, lanes) and the path + phase sequence, shared
+    (4N,) or per lane (4N, lanes); lanes = H padded to whole blocks (edge copies)."""
     kin = st.kin
     d, bh = kin.num_dofs, kin.block_lanes
     h, num_steps = thetas.shape[0], path.shape[-2]
@@ -452,6 +502,13 @@ def _impl(st: _Static, q0, path, thetas, phase, dt, damping, threshold):
         seq = jnp.pad(seq.astype(dtype), ((0, 0), (0, lanes - h)), mode="edge")
     else:
         seq = jnp.concatenate([path, phase[:, None]], axis=-1).reshape(4 * num_steps).astype(dtype)
+    return lane_in, seq
+
+
+def _impl(st: _Static, q0, path, thetas, phase, dt, damping, threshold):
+    """Unbatched call: q0 (D,)|(H,D), path (N,3)|(H,N,3), thetas (H,P), phase (N,)|(H,N), scalars ()|(H,)."""
+    d, h, num_steps = st.kin.num_dofs, thetas.shape[0], path.shape[-2]
+    lane_in, seq = _pack_inputs(st, q0, path, thetas, phase, dt, damping, threshold)
     out = _pallas_call(st, lane_in, seq, num_steps)[:, :h]
     q_final, ee = out[:d].T, out[d:d + 3].T
     min_sigma, max_err2, max_viol, max_lam2 = out[d + 3], out[d + 4], out[d + 5], out[d + 6]
@@ -470,29 +527,34 @@ def _batched_fn(st: _Static):
         return _impl(st, q0, path, thetas, phase, dt, damping, threshold)
 
     @f.def_vmap
-    def rule(axis_size, in_batched, q0, path, thetas, phase, dt, damping, threshold):
-        b = axis_size
-        bq0, bpath, bth, bphase, bdt, bdamp, bthr = in_batched
-        h = thetas.shape[1] if bth else thetas.shape[0]
-
-        def lanes(x, batched, base_ndim):
-            """Shared stays shared; everything else becomes per-lane with leading axis B*H."""
-            if not batched and x.ndim == base_ndim:
-                return x
-            if not batched:  # per-rollout (H, ...): the same for every mapped index
-                x = jnp.broadcast_to(x[None], (b,) + x.shape)
-            elif x.ndim == base_ndim + 1:  # (B, ...): one value per mapped index, shared by its H rollouts
-                x = jnp.broadcast_to(x[:, None], (b, h) + x.shape[1:])
-            return x.reshape((b * h,) + x.shape[2:])
-
-        args = (lanes(q0, bq0, 1), lanes(path, bpath, 2), lanes(thetas, bth, 1) if bth else
-                jnp.broadcast_to(thetas[None], (b,) + thetas.shape).reshape((b * h,) + thetas.shape[1:]),
-                lanes(phase, bphase, 1), lanes(dt, bdt, 0), lanes(damping, bdamp, 0), lanes(threshold, bthr, 0))
-        out = f(*args)
-        out = tuple(x.reshape((b, h) + x.shape[1:]) for x in out)
+    def rule(axis_size, in_batched, *args):
+        out = f(*_fold_lanes(axis_size, in_batched, args))
+        out = tuple(x.reshape((axis_size, -1) + x.shape[1:]) for x in out)
         return out, tuple(True for _ in out)
 
     return f
+
+
+def _fold_lanes(b: int, in_batched, args) -> tuple:
+    """The vmap rule's fold of a mapped axis of size ``b`` into the lanes, for the seven arguments
+    (q0, path, thetas, phase, dt, damping, threshold) of :func:`_impl`: shared stays shared, everything
+    else becomes per-lane with leading axis B*H."""
+    q0, path, thetas, phase, dt, damping, threshold = args
+    bq0, bpath, bth, bphase, bdt, bdamp, bthr = in_batched
+    h = thetas.shape[1] if bth else thetas.shape[0]
+
+    def lanes(x, batched, base_ndim):
+        if not batched and x.ndim == base_ndim:
+            return x
+        if not batched:  # per-rollout (H, ...): the same for every mapped index
+            x = jnp.broadcast_to(x[None], (b,) + x.shape)
+        elif x.ndim == base_ndim + 1:  # (B, ...): one value per mapped index, shared by its H rollouts
+            x = jnp.broadcast_to(x[:, None], (b, h) + x.shape[1:])
+        return x.reshape((b * h,) + x.shape[2:])
+
+    return (lanes(q0, bq0, 1), lanes(path, bpath, 2), lanes(thetas, bth, 1) if bth else
+            jnp.broadcast_to(thetas[None], (b,) + thetas.shape).reshape((b * h,) + thetas.shape[1:]),
+            lanes(phase, bphase, 1), lanes(dt, bdt, 0), lanes(damping, bdamp, 0), lanes(threshold, bthr, 0))
 
 
 # ---------------------------------------------------------------- public entry point
@@ -535,6 +597,20 @@ def ik_pass_batch_pallas(kin, q0, path, thetas, nullspace, phase, dt, params: IK
         InvalidInputError: an unsupported ``nullspace``, bad shapes, a non-bool ``feedback``, a
             traced ``kin``, or ``interpret=False`` where no GPU is present -- before any tracing.
     """
+    kin, interp, args = _checked_args(kin, q0, path, thetas, nullspace, phase, dt, params, feedback, interpret)
+    st = _Static(kin, nullspace, bool(feedback), interp)
+    out = _batched_fn(st)(*args)
+    q_final, ee, final_error, max_error, min_sigma, max_viol, max_damping = out
+    return IKResult(q_final=q_final, q=None, ee_final=ee, final_error=final_error, max_error=max_error,
+                    min_sigma=min_sigma, max_limit_violation=max_viol, max_damping=max_damping)
+
+
+def _checked_args(kin, q0, path, thetas, nullspace, phase, dt, params, feedback, interpret):
+    """The eager checks of :func:`ik_pass_batch_pallas` (before any tracing).
+
+    Returns (kin as a :class:`PallasKinematics`, interpret mode, (q0, path, thetas, phase, dt, damping,
+    threshold) as arrays of one float dtype).
+    """
     if isinstance(kin, ChainKinematics):
         kin = PallasKinematics.from_chain(kin)
     if not isinstance(kin, PallasKinematics):
@@ -563,10 +639,5 @@ def ik_pass_batch_pallas(kin, q0, path, thetas, nullspace, phase, dt, params: IK
     dtype = jnp.result_type(q0, path)
     if dtype not in (jnp.float32, jnp.float64):
         raise InvalidInputError("q0", f"the Pallas IK backend computes in float32 or float64, got {dtype}")
-    st = _Static(kin, nullspace, bool(feedback), interp)
     cast = lambda x: x.astype(dtype)  # noqa: E731
-    out = _batched_fn(st)(cast(q0), cast(path), cast(thetas), cast(phase), cast(dt), cast(damping), cast(threshold))
-    q_final, ee, final_error, max_error, min_sigma, max_viol, max_damping = out
-    return IKResult(q_final=q_final, q=None, ee_final=ee, final_error=final_error, max_error=max_error,
-                    min_sigma=min_sigma, max_limit_violation=max_viol, max_damping=max_damping)
-
+    return kin, interp, tuple(cast(x) for x in (q0, path, thetas, phase, dt, damping, threshold))

@@ -723,6 +723,17 @@ def batch_cost_parts(kin, model: HybridModel, problem: HybridProblem, thetas: ja
     ``smoothness`` are J_e, J_l, J_s (eq. 11-13, unweighted) as computed. A
     :func:`jaxhybrid.methods.search.run_search` on this cost keeps them per update (``SearchTrace.parts``).
     """
+    if getattr(kin, "backend", None) == "pallas" and getattr(kin, "cost_kernel", "xla") != "xla" and not is_pose(problem):
+        # the IK pass and the cost's per-step increments in the Pallas kernel (jaxhybrid.kinematics.pallas_cost)
+        from jaxhybrid.kinematics.pallas_cost import cost_parts_pallas
+
+        aff = model.joint_affine
+        res = cost_parts_pallas(kin, problem.q_start, problem.path, thetas, nullspace, nullspace_inputs(model, nullspace),
+                                model.joint.params.dt, params.ik, aff.offset, aff.start, aff.goal, model.precisions,
+                                model.lower, model.upper, ik_feedback=config.ik_feedback,
+                                cost_feedback=config.cost_feedback, exact_endpoint=config.exact_endpoint)
+        parts = _costs.hybrid_cost(params.gamma, res.mismatch, res.limits, res.smoothness)
+        return parts._replace(total=jnp.where(jnp.isfinite(parts.total), parts.total, jnp.inf))
     ik = task_ik_pass_batch(kin, model, problem, thetas, nullspace, params, config)
     parts = jax.vmap(_rollout_from_joint_goal, in_axes=(None, None, None, 0, 0, 0, 0, None, None, None))(
         kin, model, problem, thetas, ik.q_final, ik.final_error, ik.min_sigma, nullspace, params, config).cost
