@@ -91,6 +91,7 @@ nav:
   - The paper reproduction: paper.md
   - The method: method.md
   - Fusion of both models: fusion.md
+  - GMM states and joint limits: model-selection.md
   - Results: results.md
   - Benchmarks:
       - benchmarks.md

@@ -143,6 +143,17 @@ def _tn(value):
     return {"true": True, "false": False, "on": True, "off": False}.get(str(value).lower(), value)
 
 
+def _num_components(value):
+    """``cost.num_components``: ``auto`` or a positive integer (named when neither)."""
+    if isinstance(value, str) and value.strip().lower() == "auto":
+        return "auto"
+    if isinstance(value, str) and value.strip().isdigit():
+        value = int(value.strip())
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InvalidInputError("cost.num_components", f"must be 'auto' or a positive integer, got {value!r}")
+    return value
+
+
 def make_policy(cfg: dict, robot, demos):
     """Fit the :class:`~jaxhybrid.app.policy.HybridPolicy` with the configured settings."""
     from jaxhybrid.methods import hybrid
@@ -158,8 +169,19 @@ def make_policy(cfg: dict, robot, demos):
         em = EMConfig(max_iter=c["em_max_iter"], tol=c["em_tol"])
     except InvalidInputError as exc:  # name the command line's key, not the dataclass field
         raise InvalidInputError(f"cost.em_{exc.field}", str(exc).split(": ", 1)[-1]) from None
-    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]), em=em,
+    from jaxhybrid.primitives.selection import ComponentSelection
+
+    try:
+        selection = ComponentSelection(max_components=c.get("gmm_max_components", 6),
+                                       regs=tuple(c.get("gmm_regs", (1e-4, 1e-3, 1e-2))),
+                                       rule=c.get("gmm_rule", "one_se"), k_offset=c.get("gmm_k_offset", 0))
+    except InvalidInputError as exc:  # the command line's key
+        key = {"selection.max_components": "cost.gmm_max_components", "selection.regs": "cost.gmm_regs",
+               "selection.rule": "cost.gmm_rule", "selection.k_offset": "cost.gmm_k_offset"}.get(exc.field, exc.field)
+        raise InvalidInputError(key, str(exc).split(": ", 1)[-1]) from None
+    hconfig = hybrid.HybridConfig(num_components=_num_components(c["num_components"]), em=em, selection=selection,
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
+                                  enforce_limits=bool(cfg["ik"].get("enforce_limits", True)),
                                   exact_endpoint=bool(c["exact_endpoint"]),
                                   goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)),
                                   orientation_chart=str(task.get("orientation_chart", "start")))

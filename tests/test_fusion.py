@@ -147,8 +147,11 @@ def test_limits_are_enforced_where_the_path_asks_beyond_them():
     policy = jh.HybridPolicy.fit(demos, tight, num_components=2)
     goal = demos.cartesian[4, -1] + np.array([-0.1, 0.0, 0.0])  # reachable within the limits, not by the IK
     r = policy.adapt(goal, method="fusion")
-    theta0 = policy.adapt(goal, method="theta0")
-    assert int(theta0.num_beyond_limits) > 0, "the goal should ask the IK beyond the limits"
+    free = jh.HybridPolicy.fit(demos, tight, config=jh.HybridConfig(num_components=2, enforce_limits=False))
+    theta0 = free.adapt(goal, method="theta0")
+    assert int(theta0.num_beyond_limits) > 0, "the goal should ask the (eq.-6) IK beyond the limits"
+    held = policy.adapt(goal, method="theta0")  # the executed IK keeps them by default (ik.saturated_step)
+    assert int(held.num_beyond_limits) == 0
     assert int(r.num_beyond_limits) == 0 and float(r.limit_violation) == 0.0
     assert bool(r.reached) and float(r.goal_error) < 1e-3
     # a goal only reachable beyond the limits: held within them and flagged, with a warning

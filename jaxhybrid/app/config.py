@@ -101,7 +101,15 @@ class NullspaceConfig:
 class CostConfig:
     gamma: List[float] = field(default_factory=lambda: [0.01, 0.1, 1.0])
     d_floor: float = 0.01
-    num_components: int = 4
+    # GMM states of both probabilistic DMPs: auto (chosen from the demos by held-out-demo likelihood) or an
+    # integer; the paper's experiment (COMAN handshake/striking) uses the paper's 4 under auto
+    num_components: Any = "auto"
+    # the choice under auto (jaxhybrid.primitives.selection.ComponentSelection): K = 1..gmm_max_components, the
+    # regularisers gmm_regs, the one-standard-error rule (or "best"); gmm_k_offset shifts the chosen K (sensitivity)
+    gmm_max_components: int = 6
+    gmm_regs: List[float] = field(default_factory=lambda: [1e-4, 1e-3, 1e-2])
+    gmm_rule: str = "one_se"
+    gmm_k_offset: int = 0
     # EM of both probabilistic DMPs (every entry point: the Python API, run, evaluate, sweep)
     em_max_iter: int = 1000
     em_tol: float = 1e-6  # on the mean log-likelihood, or float32's resolution of it
@@ -112,6 +120,8 @@ class CostConfig:
 @dataclass
 class IKConfig:
     feedback: bool = True
+    # methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep the joints within limits
+    enforce_limits: bool = True
 
 
 @dataclass

@@ -39,6 +39,7 @@ Wilcoxon signed-rank p-value (scipy).
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import time
@@ -106,23 +107,27 @@ def fit_folds(policy, demos):
     p_joints = jax.vmap(lambda t, d: p_joint0._replace(tau=t, dt=d))(taus, dts)
     starts = jnp.asarray(np.asarray(demos.joints)[:, 0], dtype)
     lower, upper = policy.model.lower, policy.model.upper
-    kw = dict(num_components=policy.config.num_components, em_config=policy.config.em)
+    kw = hybrid.gmm_kwargs(policy.config)  # "auto": each fold chooses its GMM states from its own training demos
     if pose:
         kw["orientation_chart"] = policy.config.orientation_chart
     if not pose:
         cart, joints = fold_arrays(demos)
+        cart, joints = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype)
         x_starts = _fk_batch(policy.kin, starts)
+        choice = _fold_choices(kw, (p_carts, p_joints, cart, joints))
         fit = jax.jit(jax.vmap(
-            lambda pc, pj, c, j, q, x: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper, policy.params.d_floor,
-                                                               **kw)))
-        return fit(p_carts, p_joints, jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts)
+            lambda pc, pj, c, j, q, x, ch: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper,
+                                                                   policy.params.d_floor, gmm_choice=ch, **kw)))
+        return fit(p_carts, p_joints, cart, joints, starts, x_starts, choice)
     cart, joints, quats = fold_arrays(demos._replace(quats=_pose_quats(policy, demos)), quats=True)
+    cart, joints, quats = jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), jnp.asarray(quats, dtype)
     x_starts, quat_starts = _fk_pose_batch(policy.kin, starts)
+    choice = _fold_choices(kw, (p_carts, p_joints, cart, joints, None, quats))
     fit = jax.jit(jax.vmap(
-        lambda pc, pj, c, j, q, x, qu, q0: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper,
-                                                                   policy.params.d_floor, quats=qu, quat_start=q0, **kw)))
-    models, infos = fit(p_carts, p_joints, jnp.asarray(cart, dtype), jnp.asarray(joints, dtype), starts, x_starts,
-                        jnp.asarray(quats, dtype), quat_starts)
+        lambda pc, pj, c, j, q, x, qu, q0, ch: hybrid.fit_model_arrays(pc, pj, c, j, q, x, lower, upper,
+                                                                       policy.params.d_floor, quats=qu, quat_start=q0,
+                                                                       gmm_choice=ch, **kw)))
+    models, infos = fit(p_carts, p_joints, cart, joints, starts, x_starts, quats, quat_starts, choice)
     cone = getattr(policy, "cone", None)
     if cone is not None:  # each fold's constraint from its own training demos (eager: flags and a mean)
         from jaxhybrid.methods.axis_cone import fit_cone
@@ -133,6 +138,31 @@ def fit_folds(policy, demos):
                         dtype=dtype) for k in range(m)]
         models = models._replace(cone=jax.tree.map(lambda *a: jnp.stack(a), *per))
     return models, infos
+
+
+def _spread(ks) -> str:
+    vals, counts = np.unique(np.asarray(ks).astype(int), return_counts=True)
+    return ", ".join(f"{v} ({c} folds)" for v, c in zip(vals, counts))
+
+
+def _fold_choices(kw: dict, args: tuple):
+    """(M, 4) GMM choices of the M folds (``num_components="auto"``), one fold after another (lax.map; a
+    vmapped choice waits on its slowest EM lane), or ``None`` when the number of states is fixed."""
+    if kw.get("selection") is None:
+        return None
+    extra = {k: kw[k] for k in ("orientation_chart",) if k in kw}
+    return _choose_folds(args, selection=kw["selection"], em_config=kw["em_config"], **extra)
+
+
+@functools.partial(jax.jit, static_argnames=("selection", "em_config", "orientation_chart"))
+def _choose_folds(args, *, selection, em_config, orientation_chart="start"):
+    def one(a):
+        pc, pj, c, j = a[:4]
+        quats = a[5] if len(a) > 5 else None
+        return hybrid.choose_gmm(pc, pj, c, j, None, selection=selection, em_config=em_config, quats=quats,
+                                 orientation_chart=orientation_chart)
+
+    return jax.lax.map(one, args)
 
 
 def _rms_deg(a, b):
@@ -226,6 +256,10 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     jax.block_until_ready(models)
     fit_s = time.perf_counter() - t0
     say(f"[loo] fitted {m} folds in one call ({fit_s:.1f} s)")
+    if models.gmm_choice is not None:
+        ch = np.asarray(models.gmm_choice)
+        say(f"[loo] GMM states chosen per fold from its training demos: Cartesian K {_spread(ch[:, 0])}, joint K "
+            f"{_spread(ch[:, 2])}")
     dtype = policy.model.q_start.dtype
     # one compiled call each (eagerly these were ~20 small compiles)
     if pose:  # the goal orientation is the held-out demo's last one
@@ -305,6 +339,9 @@ def leave_one_out(policy, demos, *, methods=("hybrid", "theta0", "joint_prior"),
     for k in range(m):
         folds.append({"name": names[k], "goal": goals[k].tolist(), "start": starts[k].tolist(),
                       "em_loglik": [float(cart_info.log_likelihood[k]), float(joint_info.log_likelihood[k])],
+                      **({} if models.gmm_choice is None else {"gmm": dict(zip(
+                          ("cartesian_k", "cartesian_reg", "joint_k", "joint_reg"),
+                          (float(v) for v in np.asarray(models.gmm_choice[k]))))}),
                       "methods": {meth: {s: np.asarray(v[k]).tolist() for s, v in sc.items()} for meth, sc in results.items()}})
     return {"num_folds": m, "num_seeds": num_seeds, "methods": list(methods), "references": list(REFERENCES),
             "orientation": orientation, "folds": folds, "summary": summarise(results), "timing": timing,

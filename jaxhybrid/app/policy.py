@@ -134,7 +134,7 @@ class HybridPolicy:
 
     @classmethod
     def fit(cls, demos, robot, *, tau: float | None = None, q_start=None, nullspace: str = "constant",
-            num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int = 4,
+            num_basis: int = 5, attractor_gain: float = 1.0, kinematics: str = "chain", num_components: int | str = "auto",
             em: EMConfig = EMConfig(), params: hybrid.HybridParams | None = None,
             config: hybrid.HybridConfig | None = None, settings: _methods.MethodSettings | None = None,
             dmp_kwargs=None, duplicate_rtol: float = DUPLICATE_RTOL, orientation: bool = False,
@@ -149,7 +149,10 @@ class HybridPolicy:
                 ``"robot"`` (``robot.q_start``), a keyframe name of the model, or (D,) values.
             nullspace: ``constant`` | ``rbf`` | ``attractor`` (see :func:`make_nullspace`).
             kinematics: ``chain`` | ``mjx`` | ``pallas``.
-            num_components, em: GMM states (paper: 4) and EM settings of both probabilistic DMPs (one
+            num_components, em: GMM states of both probabilistic DMPs, ``"auto"`` (default: each one's
+                number of states and regulariser chosen from the demos by held-out-demo likelihood,
+                :mod:`jaxhybrid.primitives.selection`; logged and kept in ``info["gmm"]``) or an integer
+                (the paper: 4); and the EM settings of both probabilistic DMPs (one
                 default everywhere: :class:`~jaxhybrid.primitives.gmm.EMConfig`, tol 1e-6 on the mean
                 log-likelihood or the working precision's resolution of it; the command line's
                 ``cost.em_max_iter`` / ``cost.em_tol``). The iterations run and convergence are logged
@@ -268,6 +271,19 @@ class HybridPolicy:
             config.em.max_iter, config.em.tol, int(cart_info.num_iter),
             "converged" if bool(cart_info.converged) else "not converged", int(joint_info.num_iter),
             "converged" if bool(joint_info.converged) else "not converged")
+        gmm_info = {"num_components": config.num_components}
+        if model.gmm_choice is not None:
+            from jaxhybrid.primitives.selection import ComponentSelection
+
+            ch = np.asarray(model.gmm_choice, float)
+            gmm_info.update({"rule": config.selection.rule, "candidates_k": list(range(1, config.selection.max_components + 1)),
+                             "candidates_reg": list(config.selection.regs),
+                             "cartesian": {"num_components": int(ch[0]), "reg": float(ch[1])},
+                             "joint": {"num_components": int(ch[2]), "reg": float(ch[3])}})
+            logging.getLogger("jaxhybrid.app.policy").info(
+                "GMM states chosen by held-out-demo likelihood (rule %s, K <= %d, reg in %s): Cartesian K=%d reg %g, "
+                "joint K=%d reg %g", config.selection.rule, config.selection.max_components,
+                list(config.selection.regs), int(ch[0]), ch[1], int(ch[2]), ch[3])
         ns_spec = {"kind": nullspace, "num_basis": int(num_basis), "gain": float(attractor_gain),
                    "q_preferred": q0.tolist()}
         ns = make_nullspace(nullspace, robot.num_dofs, num_basis=num_basis, gain=attractor_gain, q_preferred=q0)
@@ -279,6 +295,7 @@ class HybridPolicy:
             "em": {"max_iter": int(config.em.max_iter), "tol": float(config.em.tol),
                    **{name: {"log_likelihood": float(i.log_likelihood), "num_iter": int(i.num_iter),
                              "converged": bool(i.converged)} for name, i in (("cartesian", cart_info), ("joint", joint_info))}},
+            "gmm": gmm_info,
         }
         if cone is not None:
             info["cone"] = {**dataclasses.asdict(cone), "direction": np.asarray(model.cone.direction).tolist(),
@@ -445,11 +462,13 @@ class HybridPolicy:
             "format": FORMAT, "version": FORMAT_VERSION,
             "shapes": {"num_demos": self.info.get("num_demos"), "num_steps": int(self.model.joint.phase.shape[0]),
                        "num_fitted": int(self.model.demo_weight.shape[0]),  # demos as fitted (padded copies included)
-                       "num_dofs": self.num_dofs, "num_components": int(self.config.num_components),
+                       "num_dofs": self.num_dofs, "num_components": hybrid.gmm_slots(self.config),
                        "orientation": self.orientation},
-            "config": {"num_components": int(self.config.num_components), "em": dataclasses.asdict(self.config.em),
+            "config": {"num_components": self.config.num_components, "em": dataclasses.asdict(self.config.em),
+                       "selection": dataclasses.asdict(self.config.selection),
                        "ik_feedback": self.config.ik_feedback, "cost_feedback": self.config.cost_feedback,
                        "exact_endpoint": self.config.exact_endpoint, "goal_tolerance": self.config.goal_tolerance,
+                       "enforce_limits": self.config.enforce_limits,
                        "goal_angle_tolerance_deg": self.config.goal_angle_tolerance_deg,
                        "orientation_chart": self.config.orientation_chart},
             "settings": dataclasses.asdict(self.settings),
@@ -496,8 +515,13 @@ class HybridPolicy:
             raise JaxHybridError(f"{path}: policy file version {header.get('version')} is not supported by this "
                                  f"jaxhybrid (reads version {FORMAT_VERSION}); refit and save again")
         c = header["config"]
+        from jaxhybrid.primitives.selection import ComponentSelection
+
         config = hybrid.HybridConfig(num_components=c["num_components"], em=EMConfig(**c["em"]),
+                                     selection=ComponentSelection(**{k: tuple(v) if isinstance(v, list) else v
+                                                                     for k, v in c.get("selection", {}).items()}),
                                      ik_feedback=c["ik_feedback"], cost_feedback=c["cost_feedback"],
+                                     enforce_limits=c.get("enforce_limits", True),
                                      exact_endpoint=c["exact_endpoint"], goal_tolerance=c.get("goal_tolerance", 1e-3),
                                      goal_angle_tolerance_deg=c.get("goal_angle_tolerance_deg", 0.5),
                                      orientation_chart=c.get("orientation_chart", "start"))
@@ -619,7 +643,7 @@ def _model_template(shapes: dict, config: hybrid.HybridConfig):
     extra = (spec(m, n, 4), spec(4)) if pose else (None, None)
     return jax.eval_shape(
         lambda pc, pj, c, j, q, x, lo, hi, fl, qu, q0: hybrid.fit_model_arrays(
-            pc, pj, c, j, q, x, lo, hi, fl, num_components=config.num_components, em_config=config.em,
+            pc, pj, c, j, q, x, lo, hi, fl, **hybrid.gmm_kwargs(config),
             quats=qu, quat_start=q0, **({"orientation_chart": config.orientation_chart} if pose else {}))[0],
         p_cart, p_joint, spec(m, n, 3), spec(m, n, d), spec(d), spec(3), spec(d), spec(d), spec(), *extra)
 

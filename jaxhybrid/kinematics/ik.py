@@ -252,6 +252,45 @@ def _dls_step(jac, r, v, dt, params: IKParams):
     return dq, sigma, lam2
 
 
+#: Clamp-and-resolve passes of :func:`saturated_step` (each pass can fix more joints at their limit).
+LIMIT_PASSES = 3
+
+
+def saturated_step(jac, r, v, dt, params: IKParams, q, dq, lower, upper, passes: int = LIMIT_PASSES):
+    """Joint limits enforced on one IK step, the task kept where the other joints can (clamp and re-solve).
+
+    A joint whose step would cross a limit is stopped at the limit; the task residual it leaves,
+    ``r - J_S dq_S``, is re-solved by the damped least squares of the remaining joints (their columns
+    only, their null-space velocity only); repeated ``passes`` times, since the re-solve can push
+    another joint over. A final clip guarantees every joint within its limits; whatever task error
+    is left is seen, and corrected, by the next closed-loop step. This is the saturation in the null
+    space of Flacco, De Luca and Khatib (ICRA 2012) without its task scaling: the closed-loop IK of
+    the next step takes the place of the scaled task.
+
+    Args:
+        jac (3, D, *B), r (3, *B), v (D, *B): as :func:`_dls_step`; ``q`` (D, *B) the state and ``dq`` (D, *B)
+        the unconstrained step; lower, upper (D,) limits (inf where unlimited).
+
+    Returns:
+        (D, *B) the step with ``lower <= q + dq <= upper``.
+    """
+    nb = q.ndim - 1
+    shape = (-1,) + (1,) * nb
+    lo = jnp.asarray(lower, q.dtype).reshape(shape) - q
+    hi = jnp.asarray(upper, q.dtype).reshape(shape) - q
+    fixed = jnp.zeros(dq.shape, bool)
+    dq_fixed = jnp.zeros_like(dq)
+    for _ in range(passes):
+        over = (dq < lo) | (dq > hi)
+        dq_fixed = jnp.where(fixed, dq_fixed, jnp.where(over, jnp.clip(dq, lo, hi), 0.0))
+        fixed = fixed | over
+        free = (~fixed).astype(dq.dtype)
+        r_free = r - jnp.sum(jac * dq_fixed[None], axis=1)
+        dq_free, _, _ = _dls_step(jac * free[None], r_free, v * free, dt, params)
+        dq = jnp.where(fixed, dq_fixed, dq_free)
+    return jnp.clip(dq, lo, hi)
+
+
 def _lsum(terms):
     out = terms[0]
     for t in terms[1:]:
@@ -346,7 +385,7 @@ def _violation(q, lower, upper):
 
 
 def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, feedback: bool = True,
-            store_trajectory: bool = True) -> IKResult:
+            store_trajectory: bool = True, enforce_limits: bool = False) -> IKResult:
     """Follow a Cartesian path with eq.-6 IK and null-space motion ``nullspace.velocity(theta, s, q)``.
 
     Step n = 1..N-1 moves q[n-1] -> q[n] towards ``path[n]`` with null-space velocity evaluated at
@@ -364,6 +403,8 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
         feedback: closed-loop increments ``path[n] - fk(q[n-1])`` (default) or eq. 6's
             ``path[n] - path[n-1]``.
         store_trajectory: keep ``q`` (N, D); else ``q`` is ``None``.
+        enforce_limits: keep every joint within ``kin.lower``/``kin.upper`` (:func:`saturated_step`);
+            ``False`` (the paper's eq. 6) only reports ``max_limit_violation``.
 
     Returns:
         :class:`IKResult`.
@@ -380,6 +421,8 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
         r = target - pos if feedback else target - prev_target
         v = nullspace.velocity(theta, s, q).astype(dtype)
         dq, sigma, lam2 = _dls_step(jac, r, v, dt, params)
+        if enforce_limits:
+            dq = saturated_step(jac, r, v, dt, params, q, dq, kin.lower, kin.upper)
         q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, jnp.sum(err * err)),
                  jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))

@@ -37,6 +37,7 @@ from jaxhybrid.primitives.dmp import AffineRollout, affine_rollout, apply_affine
 from jaxhybrid._validate import check_samples, is_tracer, positive, scalar
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.primitives.gmm import EMConfig, EMInfo
+from jaxhybrid.primitives.selection import ComponentSelection, select_components
 from jaxhybrid.kinematics.ik import IKParams, ik_increment, ik_increments, ik_pass, ik_pass_batch, make_ik_params
 from jaxhybrid.kinematics.chain import ChainKinematics
 from jaxhybrid.primitives.pdmp import ProbDMP, fit_prob_dmp
@@ -49,12 +50,35 @@ from jaxhybrid.primitives.quaternion import align_hemisphere, check_quaternion, 
 ORIENTATION_CHARTS = ("start", "goal")
 
 
+#: ``HybridConfig.num_components`` value that chooses the GMM states from the demonstrations.
+AUTO = "auto"
+
+
+def gmm_slots(config: "HybridConfig") -> int:
+    """The static number of GMM components of a model fitted with ``config``."""
+    return config.selection.max_components if config.num_components == AUTO else int(config.num_components)
+
+
+def gmm_kwargs(config: "HybridConfig") -> dict:
+    """The GMM keyword arguments of :func:`fit_model_arrays` for ``config``."""
+    auto = config.num_components == AUTO
+    return dict(num_components=gmm_slots(config), em_config=config.em, selection=config.selection if auto else None)
+
+
 @dataclass(frozen=True)
 class HybridConfig:
     """Static settings of the hybrid problem (hashable, kept apart from traced arrays).
 
     Attributes:
-        num_components: GMM states of both probabilistic DMPs (paper: 4).
+        num_components: GMM states of both probabilistic DMPs: a positive integer (the paper: 4), or
+            ``"auto"`` (the default): each probabilistic DMP's number of states and covariance
+            regulariser are chosen from its demonstrations by held-out-demonstration likelihood
+            (:mod:`jaxhybrid.primitives.selection`, settings in ``selection``); the model then has
+            ``selection.max_components`` GMM slots of which the chosen number are active.
+        selection: the candidates and rule of ``num_components="auto"``.
+        enforce_limits: methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep every
+            joint within its limits (clamp and re-solve, :func:`jaxhybrid.kinematics.ik.saturated_step`;
+            position tasks); ``False`` executes eq. 6 as published and only reports the violations.
         em: EM settings.
         ik_feedback: closed-loop IK pass (``xi_n - fk(q_{n-1})``); identical to eq. 6 when tracking is
             exact, and what makes the executed goal error sub-millimetre.
@@ -74,7 +98,7 @@ class HybridConfig:
             so motions may turn the hand by more than 180 degrees.
     """
 
-    num_components: int = 4
+    num_components: int | str = AUTO
     em: EMConfig = field(default_factory=EMConfig)
     ik_feedback: bool = True
     cost_feedback: bool = False
@@ -82,15 +106,22 @@ class HybridConfig:
     goal_tolerance: float = 1e-3
     goal_angle_tolerance_deg: float = 0.5
     orientation_chart: str = "start"
+    selection: ComponentSelection = field(default_factory=ComponentSelection)
+    enforce_limits: bool = True
 
     def __post_init__(self):  # plain Python settings (static under jit): validated here, when built
         n = self.num_components
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise InvalidInputError("num_components", f"must be a positive integer, got {n!r}")
-        object.__setattr__(self, "num_components", int(n))
+        if isinstance(n, str) and n.strip().lower() == AUTO:
+            object.__setattr__(self, "num_components", AUTO)
+        elif isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InvalidInputError("num_components", f"must be a positive integer or 'auto', got {n!r}")
+        else:
+            object.__setattr__(self, "num_components", int(n))
+        if not isinstance(self.selection, ComponentSelection):
+            raise InvalidInputError("config.selection", f"must be a ComponentSelection, got {self.selection!r}")
         if not isinstance(self.em, EMConfig):
             raise InvalidInputError("config.em", f"must be an EMConfig, got {self.em!r} ({type(self.em).__name__})")
-        for name in ("ik_feedback", "cost_feedback", "exact_endpoint"):
+        for name in ("ik_feedback", "cost_feedback", "exact_endpoint", "enforce_limits"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InvalidInputError(f"config.{name}", f"must be True or False, got {getattr(self, name)!r}")
             object.__setattr__(self, name, bool(getattr(self, name)))
@@ -178,6 +209,8 @@ class HybridModel(NamedTuple):
     x_cond_cov: jax.Array | None = None  # (N, 3, 3) the same for the Cartesian demos
     q_demos: jax.Array | None = None  # (M, N, D) the joint demonstrations themselves
     demo_weight: jax.Array | None = None  # (M,) each demonstration's weight (0: a padded copy)
+    # num_components="auto": (4,) [K, reg] of the Cartesian then the joint pDMP, as chosen (None when K was given)
+    gmm_choice: jax.Array | None = None
 
 
 class HybridProblem(NamedTuple):
@@ -230,7 +263,9 @@ def _default_dtype():
 def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upper, d_floor, *,
                      num_components: int = 4, em_config: EMConfig = EMConfig(),
                      demo_weights=None, quats=None, quat_start=None,
-                     orientation_chart: str = "start") -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
+                     orientation_chart: str = "start",
+                     selection: ComponentSelection | None = None,
+                     gmm_choice=None) -> tuple[HybridModel, tuple[EMInfo, EMInfo]]:
     """Pure core of :func:`fit_model` (jit with ``num_components``/``em_config`` static; vmappable).
 
     Args:
@@ -246,6 +281,13 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
             model, whose Cartesian DMP is the 6-D pose DMP of :mod:`jaxhybrid.primitives.qdmp` (``p_cart`` then
             has 6 dimensions); ``quat_start`` (4,) is the hand orientation at ``q_start``;
             ``orientation_chart`` (static) as :attr:`HybridConfig.orientation_chart`.
+        selection: static; when given, each probabilistic DMP's number of states and regulariser are
+            chosen from these demonstrations (:func:`jaxhybrid.primitives.selection.select_components`)
+            and fitted in ``num_components`` slots (``selection.max_components``, see :func:`gmm_kwargs`);
+            the choice is kept in ``model.gmm_choice``. ``gmm_choice`` (4,) ``[K, reg]`` of the
+            Cartesian then the joint pDMP (traced; from :func:`choose_gmm`) skips the choosing: under
+            ``vmap`` over many demo sets, choose first with :func:`choose_gmm` under ``lax.map``, which is
+            several times faster than choosing inside the vmapped fit (batched EM waits for its slowest lane).
 
     Folds of a leave-one-out evaluation stack as a leading axis of every array argument
     (``jax.vmap(fit_model_arrays, in_axes=(None, None, 0, 0, ...))``): all folds fit in one call.
@@ -258,14 +300,43 @@ def fit_model_arrays(p_cart, p_joint, cart, joints, q_start, x_start, lower, upp
     else:
         center = mean_quat(quats[:, 0], demo_weights)
         cart_data = pose_coordinates_at(cart, quats, center)
-    cart_dmp, cart_info = fit_prob_dmp(p_cart, cart_data, num_components=num_components, em_config=em_config,
-                                       demo_weights=demo_weights)
-    joint_dmp, joint_info = fit_prob_dmp(p_joint, joints, num_components=num_components, em_config=em_config,
-                                         demo_weights=demo_weights)
+    choice = None
+    if selection is not None:
+        choice = (_choose(p_cart, p_joint, cart_data, joints, demo_weights, selection, em_config) if gmm_choice is None
+                  else jnp.asarray(gmm_choice, joints.dtype))
+    fits = []
+    for i, (p, data) in enumerate(((p_cart, cart_data), (p_joint, joints))):
+        kw = {} if choice is None else dict(num_active=choice[2 * i].astype(jnp.int32), reg=choice[2 * i + 1])
+        fits.append(fit_prob_dmp(p, data, num_components=num_components, em_config=em_config,
+                                 demo_weights=demo_weights, **kw))
+    (cart_dmp, cart_info), (joint_dmp, joint_info) = fits
     model = _assemble(cart_dmp, joint_dmp, cart, joints, q_start, x_start, lower, upper, d_floor, demo_weights,
                       quats=quats, quat_start=quat_start, pose_data=None if quats is None else cart_data,
                       quat_center=center)
+    if choice is not None:
+        model = model._replace(gmm_choice=choice)
     return model, (cart_info, joint_info)
+
+
+def _choose(p_cart, p_joint, cart_data, joints, demo_weights, selection, em_config):
+    out = []
+    for p, data in ((p_cart, cart_data), (p_joint, joints)):
+        sel = select_components(p, data, demo_weights, selection, em_config)
+        out += [sel.num_components.astype(joints.dtype), sel.reg.astype(joints.dtype)]
+    return jnp.stack(out)
+
+
+def choose_gmm(p_cart, p_joint, cart, joints, demo_weights=None, *, selection: ComponentSelection,
+               em_config: EMConfig = EMConfig(), quats=None, orientation_chart: str = "start") -> jax.Array:
+    """(4,) ``[K, reg]`` of the Cartesian then the joint probabilistic DMP, chosen from these demos
+    (:func:`jaxhybrid.primitives.selection.select_components`); the arguments as :func:`fit_model_arrays`'s."""
+    if quats is None:
+        cart_data = cart
+    elif orientation_chart == "goal":
+        cart_data = pose_coordinates(cart, quats)
+    else:
+        cart_data = pose_coordinates_at(cart, quats, mean_quat(quats[:, 0], demo_weights))
+    return _choose(p_cart, p_joint, cart_data, joints, demo_weights, selection, em_config)
 
 
 def mean_quat(quats, weights=None):
@@ -405,9 +476,10 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     dt = float(np.median(np.diff(time, axis=-1)))
     if not np.isfinite(tau) or tau <= 0:
         raise InvalidInputError("tau", f"must be positive, got {tau}")
-    if isinstance(config.num_components, bool) or not isinstance(config.num_components, (int, np.integer)) \
-            or config.num_components < 1:
-        raise InvalidInputError("num_components", f"must be a positive integer, got {config.num_components!r}")
+    auto = config.num_components == AUTO
+    if not auto and (isinstance(config.num_components, bool) or not isinstance(config.num_components, (int, np.integer))
+                     or config.num_components < 1):
+        raise InvalidInputError("num_components", f"must be a positive integer or 'auto', got {config.num_components!r}")
     q0 = np.asarray(robot.q_start if q_start is None else q_start, dtype=float)
     if q0.shape != (robot.num_dofs,) or not np.all(np.isfinite(q0)):
         raise InvalidInputError("q_start", f"expected {robot.num_dofs} finite values, got {q0.shape}")
@@ -421,9 +493,10 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     # each probabilistic DMP is fitted by one jitted call (compiled once per shapes); the rest is eager
     fit = _fit_jit
     num_samples = cart.shape[0] * cart.shape[1]  # checked here: padding would hide it from init_kbins
-    if config.num_components > num_samples:
-        raise InvalidInputError("num_components", f"is {config.num_components}, more than the {num_samples} "
-                                                  "samples of the demonstrations")
+    slots = gmm_slots(config)
+    if slots > num_samples:
+        raise InvalidInputError("selection.max_components" if auto else "num_components",
+                                f"is {slots}, more than the {num_samples} samples of the demonstrations")
     weights = None
     if pad_demos:  # weight-0 copies up to a power of two: one compile per bucket of M, same fit
         if quats is None:
@@ -441,10 +514,15 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     else:
         center = mean_quat(quats_j[:, 0], weights)
         cart_data = _pose_coordinates_at_jit(cart_j, quats_j, center)
-    cart_dmp, cart_info = fit(p_cart, cart_data, num_components=int(config.num_components), em_config=config.em,
-                              demo_weights=weights)
-    joint_dmp, joint_info = fit(p_joint, joints_j, num_components=int(config.num_components), em_config=config.em,
-                                demo_weights=weights)
+    fits, choice = [], None
+    for p, data in ((p_cart, cart_data), (p_joint, joints_j)):
+        kw = {}
+        if auto:
+            sel = _select_jit(p, data, weights, selection=config.selection, em_config=config.em)
+            kw = dict(num_active=sel.num_components, reg=sel.reg)
+            choice = (choice or []) + [sel.num_components.astype(dtype), sel.reg.astype(dtype)]
+        fits.append(fit(p, data, num_components=slots, em_config=config.em, demo_weights=weights, **kw))
+    (cart_dmp, cart_info), (joint_dmp, joint_info) = fits
     infos = (cart_info, joint_info)
     if quats is None:
         x0, quat0 = _fk_jit(kin, q0), None
@@ -453,7 +531,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
     model = _assemble_jit(cart_dmp, joint_dmp, cart_j, joints_j, q0, x0, jnp.asarray(robot.lower, dtype),
                       jnp.asarray(robot.upper, dtype), params.d_floor, weights, quats=quats_j, quat_start=quat0,
                       pose_data=None if quats is None else cart_data, quat_center=center)
-    model = model._replace(cone=cone_model)
+    model = model._replace(cone=cone_model, gmm_choice=None if choice is None else jnp.stack(choice))
     for name, info in zip(("cartesian", "joint"), infos):
         if not np.isfinite(float(info.log_likelihood)):
             raise InvalidInputError(f"demos.{name}", "the GMM fit did not give a finite likelihood")
@@ -462,6 +540,7 @@ def fit_model(demos, robot, kin, *, q_start=None, tau=7.0, config: HybridConfig 
 
 #: One jitted :func:`fit_prob_dmp` shared by every eager caller (compiled once per shapes and settings).
 _fit_jit = jax.jit(fit_prob_dmp, static_argnames=("num_components", "em_config"))
+_select_jit = jax.jit(select_components, static_argnames=("selection", "em_config"))
 _pose_coordinates_jit = jax.jit(pose_coordinates)
 #: The goal-independent precomputation as one program (eagerly it was ~50 small compiles, ~6 s cold).
 _assemble_jit = jax.jit(_assemble)
@@ -575,8 +654,12 @@ def nullspace_inputs(model: HybridModel, nullspace) -> jax.Array:
 
 
 def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspace, params: HybridParams,
-                 config: HybridConfig, *, store_trajectory: bool):
+                 config: HybridConfig, *, store_trajectory: bool, executed: bool = False):
     """The IK pass along the problem's path (eq. 6): the 3-row pass, or the 6-D pass of a full-pose task.
+
+    ``executed``: the pass is the motion a method executes (theta0, joint_prior, hybrid_residual), so
+    ``config.enforce_limits`` applies to it (position tasks; :func:`jaxhybrid.kinematics.ik.saturated_step`).
+    The search's passes, which only give the joint goal g_q*(theta) of the joint DMP, are eq. 6 as published.
 
     Returns an :class:`~jaxhybrid.kinematics.ik.IKResult` or a :class:`~jaxhybrid.kinematics.pose_ik.PoseIKResult` (both have
     ``q_final``, ``q``, ``final_error``, ``min_sigma``).
@@ -584,7 +667,8 @@ def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspa
     inputs, dt = nullspace_inputs(model, nullspace), model.joint.params.dt
     if not is_pose(problem):
         return ik_pass(kin, problem.q_start, problem.path, theta, nullspace, inputs, dt, params.ik,
-                       feedback=config.ik_feedback, store_trajectory=store_trajectory)
+                       feedback=config.ik_feedback, store_trajectory=store_trajectory,
+                       enforce_limits=executed and config.enforce_limits)
     from jaxhybrid.kinematics.pose_ik import PoseIKConfig, pose_ik_pass
 
     return pose_ik_pass(kin, problem.q_start, problem.path, problem.quat, theta, nullspace, inputs, dt,
@@ -765,7 +849,7 @@ def baseline(kin, model: HybridModel, problem: HybridProblem, nullspace, params:
     IK pass at that theta instead: the ``joint_prior`` comparator is this function.
     """
     theta0 = jnp.zeros((nullspace.num_params,), model.q_start.dtype) if theta is None else theta
-    ik = task_ik_pass(kin, model, problem, theta0, nullspace, params, config, store_trajectory=True)
+    ik = task_ik_pass(kin, model, problem, theta0, nullspace, params, config, store_trajectory=True, executed=True)
     hand = hand_scores(kin, problem, ik.q, config)
     # the hybrid cost of theta = 0, from the same IK pass (its last state is g_q*(0))
     hybrid_at_zero = _rollout_from_joint_goal(kin, model, problem, theta0, ik.q_final, ik.final_error, ik.min_sigma,

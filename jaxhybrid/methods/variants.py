@@ -165,7 +165,8 @@ class _Pass(NamedTuple):
 
 
 def _executed_pass(ctx, model, problem, ns, theta, s: ResidualSettings, q_prior) -> _Pass:
-    ik = hybrid.task_ik_pass(ctx.kin, model, problem, theta, ns, ctx.params, ctx.config, store_trajectory=True)
+    ik = hybrid.task_ik_pass(ctx.kin, model, problem, theta, ns, ctx.params, ctx.config, store_trajectory=True,
+                             executed=True)
     q = ik.q
     if s.reference == "endpoint":
         q_ref = hybrid._towards(model.joint_affine, problem.q_start, q[-1], ctx.config.exact_endpoint)

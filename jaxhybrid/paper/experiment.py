@@ -126,12 +126,19 @@ def setup(cfg: dict, robot=None):
     demos = make_demonstrations(list(t), list(x), list(q))
     c = cfg["cost"]
     params = hybrid.make_hybrid_params(gamma=c["gamma"], d_floor=float(c["d_floor"]))
-    hconfig = hybrid.HybridConfig(num_components=int(c["num_components"]),
+    # the paper's 4-state GMMs unless a number is given (cost.num_components=auto keeps the paper's setting here)
+    k = c.get("num_components", "auto")
+    hconfig = hybrid.HybridConfig(num_components=PAPER_NUM_COMPONENTS if str(k).lower() == "auto" else int(k),
                                   em=EMConfig(max_iter=int(c.get("em_max_iter", 1000)), tol=float(c.get("em_tol", 1e-6))),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
+                                  enforce_limits=bool(cfg["ik"].get("enforce_limits", True)),
                                   exact_endpoint=bool(c["exact_endpoint"]))
     model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)
     return robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig
+
+
+#: GMM states of both probabilistic DMPs in the paper (Section IV).
+PAPER_NUM_COMPONENTS = 4
 
 
 class Stage(SimpleNamespace):

@@ -164,7 +164,8 @@ def log_likelihood(gmm: GMM, x: Array) -> Array:
     return logsumexp(component_log_densities(gmm, x), axis=-1)
 
 
-def moments_from_responsibilities(x: Array, resp: Array, reg, weights: Array | None = None) -> GMM:
+def moments_from_responsibilities(x: Array, resp: Array, reg, weights: Array | None = None,
+                                  active: Array | None = None) -> GMM:
     """M-step: mixture parameters from (soft) assignments, as scikit-learn computes them.
 
     .. math::
@@ -181,6 +182,10 @@ def moments_from_responsibilities(x: Array, resp: Array, reg, weights: Array | N
         resp: (N, K) non-negative responsibilities (rows summing to one, or one-hot labels).
         reg: () non-negative regulariser added to every covariance diagonal.
         weights: optional (N,) non-negative per-sample weights :math:`v_n`; ``None`` means all one.
+        active: optional (K,) bool: components outside it get weight exactly 0 (mean 0, covariance
+            ``reg * I``), so that EM keeps them switched off (:func:`em_step` reads ``weights > 0``).
+            A mixture with ``K_max`` slots of which ``k`` are active fits exactly as a K = k mixture, and
+            one compiled program serves every k (:func:`init_kbins_active`).
 
     Returns:
         The mixture; finite even for a component with no mass (mean 0, covariance ``reg * I``).
@@ -197,6 +202,10 @@ def moments_from_responsibilities(x: Array, resp: Array, reg, weights: Array | N
     weighted = diff * resp.T[:, :, None]
     cov = jnp.einsum("knd,kne->kde", weighted, diff) / nk[:, None, None]
     cov = cov + reg * jnp.eye(x.shape[-1], dtype=x.dtype)[None]
+    if active is not None:  # switched-off slots: weight exactly 0, finite moments
+        nk = jnp.where(active, nk, 0.0)
+        means = jnp.where(active[:, None], means, 0.0)
+        cov = jnp.where(active[:, None, None], cov, reg * jnp.eye(x.shape[-1], dtype=x.dtype)[None])
     return GMM(weights=nk / jnp.sum(nk), means=means, covariances=cov)
 
 
@@ -226,7 +235,11 @@ def em_step(gmm: GMM, x: Array, reg, weights: Array | None = None) -> tuple[GMM,
     log_dens = component_log_densities(gmm, x)
     log_norm = logsumexp(log_dens, axis=-1, keepdims=True)
     resp = jnp.exp(log_dens - log_norm)
-    return moments_from_responsibilities(x, resp, reg, weights), weighted_mean_log_likelihood(log_norm[:, 0], weights)
+    # a component of weight exactly 0 (a switched-off slot, see init_kbins_active) stays off; the M-step
+    # never gives an active one weight 0 (its mass has a 10-eps floor), so ordinary fits are unchanged
+    active = gmm.weights > 0
+    new = moments_from_responsibilities(x, resp, reg, weights, active=active)
+    return new, weighted_mean_log_likelihood(log_norm[:, 0], weights)
 
 
 class _EMState(NamedTuple):
@@ -293,7 +306,7 @@ def fit_gmm(x: Array, init: GMM, config: EMConfig = EMConfig(), reg=1e-6,
     final = lax.while_loop(cond, body, init_state)
     ll = jnp.where(jnp.isfinite(final.log_likelihood), final.log_likelihood, jnp.nan)
     mass = x.shape[0] if weights is None else jnp.sum(weights.astype(dtype))
-    num_empty = jnp.sum(final.gmm.weights * mass < EMPTY_MASS).astype(jnp.int32)
+    num_empty = jnp.sum((final.gmm.weights > 0) & (final.gmm.weights * mass < EMPTY_MASS)).astype(jnp.int32)
     return final.gmm, EMInfo(ll, final.num_iter, final.converged, final.singular, num_empty)
 
 
@@ -378,6 +391,41 @@ def _init_kbins_weighted(x: Array, num_components: int, reg, weights: Array, ord
     hi = jnp.minimum((start + w)[:, None], edges[None, 1:])
     mass = jnp.maximum(hi - lo, 0.0)  # (N, K) mass sample n shares with bin k
     return moments_from_responsibilities(x, mass, jnp.asarray(reg, x.dtype), (w > 0).astype(x.dtype))
+
+
+def init_kbins_active(x: Array, max_components: int, num_active, reg=1e-6, weights: Array | None = None) -> GMM:
+    """:func:`init_kbins` with ``num_active`` (traced, 1 <= k <= ``max_components``) of ``max_components``
+    slots: the first k slots are the k equal-mass bins of :func:`init_kbins`, the rest are switched off
+    (weight exactly 0). EM from it (:func:`fit_gmm`) fits a k-component mixture in ``max_components``
+    slots, equal to the K = k fit to float round-off, so one compiled fit serves every k (and ``vmap``
+    over k fits several numbers of components in one call).
+
+    Args:
+        x: (N, D) samples.
+        max_components: static number of slots.
+        num_active: () integer k (traced).
+        reg: () covariance regulariser.
+        weights: optional (N,) non-negative per-sample weights; ``None`` means all one.
+    """
+    n = x.shape[0]
+    max_components = integer("max_components", max_components, minimum=1)
+    _check_counts(n, max_components)
+    order = jnp.argsort(x[:, 0], stable=True)
+    w = jnp.ones((n,), x.dtype) if weights is None else jnp.where(weights > 0, weights.astype(x.dtype), 0.0)
+    k_act = jnp.clip(jnp.asarray(num_active, x.dtype), 1, max_components)
+    w_sorted = w[order]
+    start_sorted = jnp.cumsum(w_sorted) - w_sorted
+    start = jnp.zeros_like(w).at[order].set(start_sorted)
+    total = jnp.sum(w)
+    q = jnp.floor(total / k_act)
+    r = total - k_act * q
+    k = jnp.arange(max_components + 1, dtype=x.dtype)
+    edges = jnp.where(k <= k_act, k * q + jnp.minimum(k, r), total)
+    lo = jnp.maximum(start[:, None], edges[None, :-1])
+    hi = jnp.minimum((start + w)[:, None], edges[None, 1:])
+    mass = jnp.maximum(hi - lo, 0.0)
+    active = jnp.arange(max_components) < k_act
+    return moments_from_responsibilities(x, mass, jnp.asarray(reg, x.dtype), (w > 0).astype(x.dtype), active=active)
 
 
 def _sq_dists(x: Array, centers: Array) -> Array:

@@ -31,7 +31,7 @@ import numpy as np
 
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.primitives.dmp import DMPParams, extract_forcing, phase, rollout, DMPTrajectory
-from jaxhybrid.primitives.gmm import GMM, EMConfig, EMInfo, fit_gmm, init_kbins
+from jaxhybrid.primitives.gmm import GMM, EMConfig, EMInfo, fit_gmm, init_kbins, init_kbins_active
 from jaxhybrid.primitives.gmr import gmr
 
 Array = jax.Array
@@ -73,7 +73,7 @@ def forcing_dataset(params: DMPParams, positions: Array) -> Array:
 
 def fit_prob_dmp(
     params: DMPParams, positions: Array, num_components: int = 4, em_config: EMConfig = EMConfig(), reg=1e-4,
-    demo_weights: Array | None = None,
+    demo_weights: Array | None = None, num_active=None,
 ) -> tuple[ProbDMP, EMInfo]:
     """Fit a probabilistic DMP: k-bins init on the phase, EM, then GMR at every step.
 
@@ -97,23 +97,39 @@ def fit_prob_dmp(
         demo_weights: optional (M,) non-negative weight of each demonstration (traced), applied to
             all its rows in the standardisation, the k-bins init and EM; ``None`` means all one.
             The weight-1 demonstrations must hold at least ``num_components`` rows.
+        num_active: optional () integer k <= ``num_components`` (traced): fit k Gaussians in
+            ``num_components`` slots, the others switched off (weight exactly 0;
+            :func:`jaxhybrid.primitives.gmm.init_kbins_active`); equal to the K = k fit, and one compile
+            serves every k. ``None``: all ``num_components`` (the plain fit).
 
     Returns:
         ``(pdmp, info)``: the :class:`ProbDMP` and the EM diagnostics.
     """
     data = forcing_dataset(params, positions)
+    row_weights = None
+    if demo_weights is not None:
+        num_demos, num_steps = positions.shape[:2]
+        w = jnp.asarray(demo_weights, data.dtype)
+        row_weights = jnp.repeat(jnp.where(w > 0, w, 0.0), num_steps, total_repeat_length=num_demos * num_steps)
+    gmm, info = fit_forcing_gmm(data, row_weights, num_components, em_config, reg, num_active)
+    s = phase(params, positions.shape[1])
+    mean, cov = gmr(gmm, s[:, None], (0,))
+    return ProbDMP(params, gmm, s, mean, cov), info
+
+
+def fit_forcing_gmm(data: Array, row_weights: Array | None, num_components: int, em_config: EMConfig = EMConfig(),
+                    reg=1e-4, num_active=None) -> tuple[GMM, EMInfo]:
+    """The GMM of :func:`fit_prob_dmp` on given rows ``data`` (R, 1 + D) = [s, f] (weighted rows optional):
+    standardise per dimension, k-bins init on the phase (``num_active`` of ``num_components`` slots
+    when given), EM, and the mixture mapped back to the original units."""
     # EM runs on standardised data: forcing terms of different joints differ by orders of magnitude
     # (up to 1e4 near the end of a movement, where 1/s is large), which breaks float32 Cholesky
     # factorisations; standardising makes the fit scale-invariant and ``reg`` relative to each
     # dimension's variance. The GMM is mapped back to the original units afterwards.
-    if demo_weights is None:
-        row_weights = None
+    if row_weights is None:
         centre = jnp.mean(data, axis=0)
         scale = jnp.std(data, axis=0)
     else:
-        num_demos, num_steps = positions.shape[:2]
-        w = jnp.asarray(demo_weights, data.dtype)
-        row_weights = jnp.repeat(jnp.where(w > 0, w, 0.0), num_steps, total_repeat_length=num_demos * num_steps)
         keep = (row_weights > 0)[:, None]
         data = jnp.where(keep, data, 0.0)  # a weight-0 demo may hold anything
         total = jnp.sum(row_weights)
@@ -122,16 +138,17 @@ def fit_prob_dmp(
         scale = jnp.sqrt(jnp.sum(row_weights[:, None] * jnp.square(dev), axis=0) / total)
     scale = jnp.where(scale > 1e-8 * jnp.max(scale), scale, 1.0)
     z = (data - centre[None]) / scale[None]
-    init = init_kbins(z, num_components, reg, weights=row_weights)
+    if num_active is None:
+        init = init_kbins(z, num_components, reg, weights=row_weights)
+    else:
+        init = init_kbins_active(z, num_components, num_active, reg, weights=row_weights)
     gmm_z, info = fit_gmm(z, init, em_config, reg, weights=row_weights)
     gmm = GMM(
         weights=gmm_z.weights,
         means=gmm_z.means * scale[None] + centre[None],
         covariances=gmm_z.covariances * (scale[:, None] * scale[None, :])[None],
     )
-    s = phase(params, positions.shape[1])
-    mean, cov = gmr(gmm, s[:, None], (0,))
-    return ProbDMP(params, gmm, s, mean, cov), info
+    return gmm, info
 
 
 def demo_bucket(num_demos: int) -> int:
