@@ -150,7 +150,7 @@ def test_limits_are_enforced_where_the_path_asks_beyond_them():
     free = jh.HybridPolicy.fit(demos, tight, config=jh.HybridConfig(num_components=2, enforce_limits=False))
     theta0 = free.adapt(goal, method="theta0")
     assert int(theta0.num_beyond_limits) > 0, "the goal should ask the (eq.-6) IK beyond the limits"
-    held = policy.adapt(goal, method="theta0")  # the executed IK keeps them by default (ik.saturated_step)
+    held = policy.adapt(goal, method="theta0")  # the executed IK keeps them by default (ik.limited_step)
     assert int(held.num_beyond_limits) == 0
     assert int(r.num_beyond_limits) == 0 and float(r.limit_violation) == 0.0
     assert bool(r.reached) and float(r.goal_error) < 1e-3

@@ -1,4 +1,4 @@
-"""Joint limits enforced in the executed IK pass (jaxhybrid.kinematics.ik.saturated_step)."""
+"""Joint limits enforced in the executed IK pass (jaxhybrid.kinematics.ik.limited_step)."""
 
 import warnings
 
@@ -9,7 +9,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from jaxhybrid.errors import GoalNotReachedWarning
-from jaxhybrid.kinematics.ik import _dls_step, ik_pass, make_ik_params, saturated_step, straight_path
+from jaxhybrid.kinematics.ik import _dls_step, ik_pass, make_ik_params, limited_step, straight_path
 from jaxhybrid.kinematics.nullspace import ConstantVelocity
 from jaxhybrid.kinematics.robot import load_robot
 
@@ -47,7 +47,9 @@ def test_one_step_equals_the_box_constrained_damped_least_squares():
         upper = np.full(4, 2.5)
         upper[1] = float(q[1] + 0.5 * dq0[1]) if dq0[1] > 0 else 2.5
         lower[1] = float(q[1] + 0.5 * dq0[1]) if dq0[1] < 0 else -2.5
-        dq = np.asarray(saturated_step(jac, r, v, dt, params, q, dq0, lower, upper))
+        dq, sigma_l, lam2_l = limited_step(jac, r, v, dt, params, q, lower, upper)
+        dq = np.asarray(dq)
+        assert float(sigma_l) == pytest.approx(float(sigma), rel=1e-12) and float(lam2_l) == float(lam2)  # unconstrained
         assert np.all(np.asarray(q) + dq <= upper + 1e-12) and np.all(np.asarray(q) + dq >= lower - 1e-12)
         assert abs(dq[1] - 0.5 * float(dq0[1])) < 1e-12  # stopped at the limit
         # the reference: task rows weighted 1e4 (an exact task where feasible), prior rows weight 1
@@ -58,8 +60,8 @@ def test_one_step_equals_the_box_constrained_damped_least_squares():
         np.testing.assert_allclose(dq, ref, atol=1e-5)  # the reference's finite task weight: ~2e-6 off exact
         np.testing.assert_allclose(np.asarray(jac) @ dq, np.asarray(r), atol=1e-9)  # the task is still met
         # no joint at a limit: the unconstrained step unchanged
-        same = saturated_step(jac, r, v, dt, params, q, dq0, np.full(4, -2.5), np.full(4, 2.5))
-        np.testing.assert_array_equal(np.asarray(same), np.asarray(dq0))
+        same, _, _ = limited_step(jac, r, v, dt, params, q, np.full(4, -2.5), np.full(4, 2.5))
+        np.testing.assert_allclose(np.asarray(same), np.asarray(dq0), rtol=1e-12, atol=1e-15)
 
 
 def test_the_pass_stays_within_limits_and_reaches_the_goal_where_the_free_pass_crosses():

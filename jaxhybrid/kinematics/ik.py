@@ -252,12 +252,13 @@ def _dls_step(jac, r, v, dt, params: IKParams):
     return dq, sigma, lam2
 
 
-#: Clamp-and-resolve passes of :func:`saturated_step` (each pass can fix more joints at their limit).
+#: Clamp-and-resolve passes of :func:`limited_step` (each pass can fix more joints at their limit).
 LIMIT_PASSES = 3
 
 
-def saturated_step(jac, r, v, dt, params: IKParams, q, dq, lower, upper, passes: int = LIMIT_PASSES):
-    """Joint limits enforced on one IK step, the task kept where the other joints can (clamp and re-solve).
+def limited_step(jac, r, v, dt, params: IKParams, q, lower, upper, passes: int = LIMIT_PASSES):
+    """:func:`_dls_step` with the joint limits enforced (clamp and re-solve), the task kept where the
+    other joints can.
 
     A joint whose step would cross a limit is stopped at the limit; the task residual it leaves,
     ``r - J_S dq_S``, is re-solved by the damped least squares of the remaining joints (their columns
@@ -265,30 +266,41 @@ def saturated_step(jac, r, v, dt, params: IKParams, q, dq, lower, upper, passes:
     another joint over. A final clip guarantees every joint within its limits; whatever task error
     is left is seen, and corrected, by the next closed-loop step. This is the saturation in the null
     space of Flacco, De Luca and Khatib (ICRA 2012) without its task scaling: the closed-loop IK of
-    the next step takes the place of the scaled task.
+    the next step takes the place of the scaled task. With no joint at a limit it is :func:`_dls_step`.
+
+    The solves are one ``lax.fori_loop`` (1 + ``passes`` iterations, the first the unconstrained
+    step), so the traced program holds a single damped least-squares solve.
 
     Args:
-        jac (3, D, *B), r (3, *B), v (D, *B): as :func:`_dls_step`; ``q`` (D, *B) the state and ``dq`` (D, *B)
-        the unconstrained step; lower, upper (D,) limits (inf where unlimited).
+        jac (3, D, *B), r (3, *B), v (D, *B), dt, params: as :func:`_dls_step`; ``q`` (D, *B) the state;
+        lower, upper (D,) limits (inf where unlimited).
 
     Returns:
-        (D, *B) the step with ``lower <= q + dq <= upper``.
+        ``(dq, sigma, lam2)``: the step (D, *B) with ``lower <= q + dq <= upper``, and the unconstrained
+        step's sigma_min and damping.
     """
     nb = q.ndim - 1
     shape = (-1,) + (1,) * nb
     lo = jnp.asarray(lower, q.dtype).reshape(shape) - q
     hi = jnp.asarray(upper, q.dtype).reshape(shape) - q
-    fixed = jnp.zeros(dq.shape, bool)
-    dq_fixed = jnp.zeros_like(dq)
-    for _ in range(passes):
+    batch = q.shape[1:]
+
+    def body(i, carry):
+        fixed, dq_fixed, dq, sigma, lam2 = carry
         over = (dq < lo) | (dq > hi)
         dq_fixed = jnp.where(fixed, dq_fixed, jnp.where(over, jnp.clip(dq, lo, hi), 0.0))
         fixed = fixed | over
         free = (~fixed).astype(dq.dtype)
         r_free = r - jnp.sum(jac * dq_fixed[None], axis=1)
-        dq_free, _, _ = _dls_step(jac * free[None], r_free, v * free, dt, params)
-        dq = jnp.where(fixed, dq_fixed, dq_free)
-    return jnp.clip(dq, lo, hi)
+        dq_free, s, l2 = _dls_step(jac * free[None], r_free, v * free, dt, params)
+        first = i == 0
+        return (fixed, dq_fixed, jnp.where(fixed, dq_fixed, dq_free), jnp.where(first, s, sigma),
+                jnp.where(first, l2, lam2))
+
+    zero = jnp.zeros(q.shape, q.dtype)
+    init = (jnp.zeros(q.shape, bool), zero, zero, jnp.zeros(batch, q.dtype), jnp.zeros(batch, q.dtype))
+    _, _, dq, sigma, lam2 = jax.lax.fori_loop(0, 1 + passes, body, init)
+    return jnp.clip(dq, lo, hi), sigma, lam2
 
 
 def _lsum(terms):
@@ -403,7 +415,7 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
         feedback: closed-loop increments ``path[n] - fk(q[n-1])`` (default) or eq. 6's
             ``path[n] - path[n-1]``.
         store_trajectory: keep ``q`` (N, D); else ``q`` is ``None``.
-        enforce_limits: keep every joint within ``kin.lower``/``kin.upper`` (:func:`saturated_step`);
+        enforce_limits: keep every joint within ``kin.lower``/``kin.upper`` (:func:`limited_step`);
             ``False`` (the paper's eq. 6) only reports ``max_limit_violation``.
 
     Returns:
@@ -420,9 +432,10 @@ def ik_pass(kin, q0, path, theta, nullspace, phase, dt, params: IKParams, *, fee
         err = pos - prev_target
         r = target - pos if feedback else target - prev_target
         v = nullspace.velocity(theta, s, q).astype(dtype)
-        dq, sigma, lam2 = _dls_step(jac, r, v, dt, params)
         if enforce_limits:
-            dq = saturated_step(jac, r, v, dt, params, q, dq, kin.lower, kin.upper)
+            dq, sigma, lam2 = limited_step(jac, r, v, dt, params, q, kin.lower, kin.upper)
+        else:
+            dq, sigma, lam2 = _dls_step(jac, r, v, dt, params)
         q_new = q + dq
         carry = (q_new, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, jnp.sum(err * err)),
                  jnp.maximum(max_viol, _violation(q_new, kin.lower, kin.upper)), jnp.maximum(max_lam2, lam2))

@@ -77,7 +77,7 @@ class HybridConfig:
             ``selection.max_components`` GMM slots of which the chosen number are active.
         selection: the candidates and rule of ``num_components="auto"``.
         enforce_limits: methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep every
-            joint within its limits (clamp and re-solve, :func:`jaxhybrid.kinematics.ik.saturated_step`;
+            joint within its limits (clamp and re-solve, :func:`jaxhybrid.kinematics.ik.limited_step`;
             position tasks); ``False`` executes eq. 6 as published and only reports the violations.
         em: EM settings.
         ik_feedback: closed-loop IK pass (``xi_n - fk(q_{n-1})``); identical to eq. 6 when tracking is
@@ -658,7 +658,7 @@ def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspa
     """The IK pass along the problem's path (eq. 6): the 3-row pass, or the 6-D pass of a full-pose task.
 
     ``executed``: the pass is the motion a method executes (theta0, joint_prior, hybrid_residual), so
-    ``config.enforce_limits`` applies to it (position tasks; :func:`jaxhybrid.kinematics.ik.saturated_step`).
+    ``config.enforce_limits`` applies to it (position tasks; :func:`jaxhybrid.kinematics.ik.limited_step`).
     The search's passes, which only give the joint goal g_q*(theta) of the joint DMP, are eq. 6 as published.
 
     Returns an :class:`~jaxhybrid.kinematics.ik.IKResult` or a :class:`~jaxhybrid.kinematics.pose_ik.PoseIKResult` (both have
