@@ -181,7 +181,7 @@ def make_policy(cfg: dict, robot, demos):
         raise InvalidInputError(key, str(exc).split(": ", 1)[-1]) from None
     hconfig = hybrid.HybridConfig(num_components=_num_components(c["num_components"]), em=em, selection=selection,
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
-                                  enforce_limits=bool(cfg["ik"].get("enforce_limits", True)),
+                                  enforce_limits=cfg["ik"].get("enforce_limits") is not False,
                                   exact_endpoint=bool(c["exact_endpoint"]),
                                   goal_angle_tolerance_deg=float(task.get("goal_angle_tolerance_deg", 0.5)),
                                   orientation_chart=str(task.get("orientation_chart", "start")))

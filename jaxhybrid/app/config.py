@@ -120,8 +120,9 @@ class CostConfig:
 @dataclass
 class IKConfig:
     feedback: bool = True
-    # methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep the joints within limits
-    enforce_limits: bool = True
+    # methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep the joints within limits;
+    # null (default): on, except in the paper's experiment, whose baseline is eq. 6 as published
+    enforce_limits: Optional[bool] = None
 
 
 @dataclass

@@ -131,7 +131,8 @@ def setup(cfg: dict, robot=None):
     hconfig = hybrid.HybridConfig(num_components=PAPER_NUM_COMPONENTS if str(k).lower() == "auto" else int(k),
                                   em=EMConfig(max_iter=int(c.get("em_max_iter", 1000)), tol=float(c.get("em_tol", 1e-6))),
                                   ik_feedback=bool(cfg["ik"]["feedback"]), cost_feedback=bool(c["cost_feedback"]),
-                                  enforce_limits=bool(cfg["ik"].get("enforce_limits", True)),
+                                  # the paper's baseline is eq. 6 as published unless ik.enforce_limits=true
+                                  enforce_limits=cfg["ik"].get("enforce_limits") is True,
                                   exact_endpoint=bool(c["exact_endpoint"]))
     model, em_info = hybrid.fit_model(demos, robot, kin, tau=float(task["tau"]), config=hconfig, params=params)
     return robot, kin, teacher, demos, demo_goals, model, em_info, params, hconfig
