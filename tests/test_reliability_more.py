@@ -48,8 +48,17 @@ def planar_policy():
 
 
 def test_unreachable_goal_is_flagged_warned_and_reports_the_limit_violation(planar_policy):
-    robot, demos, policy = planar_policy
+    robot, demos, held = planar_policy
     far = np.array([3.0, 0.0, 0.0])  # the arm is 1 m long
+    # by default the executed IK keeps the limits: flagged, nothing beyond them
+    with pytest.warns(GoalNotReachedWarning, match=r"not reached by method 'theta0'"):
+        kept = held.adapt(far, method="theta0")
+    assert not bool(kept.reached) and float(kept.limit_violation) == 0.0 and int(kept.num_beyond_limits) == 0
+    # eq. 6 as published (enforce_limits=False): the excursion is reported
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        policy = jh.HybridPolicy.fit(demos, robot, config=jh.HybridConfig(num_components=2, enforce_limits=False),
+                                     settings=SETTINGS)
     with pytest.warns(GoalNotReachedWarning, match=r"goal 0 \[3\.0, 0\.0, 0\.0\] not reached by method 'theta0': "
                                                    r"the hand ends \d+\.\d+ mm from it") as record:
         res = policy.adapt(far, method="theta0")
