@@ -272,8 +272,10 @@ def limited_step(jac, r, v, dt, params: IKParams, q, lower, upper, passes: int =
     step), so the traced program holds a single damped least-squares solve.
 
     Args:
-        jac (3, D, *B), r (3, *B), v (D, *B), dt, params: as :func:`_dls_step`; ``q`` (D, *B) the state;
-        lower, upper (D,) limits (inf where unlimited).
+        jac: (3, D, *B) Jacobian rows; ``r`` (3, *B), ``v`` (D, *B), ``dt`` and ``params`` as in
+            :func:`_dls_step`.
+        q: (D, *B) the state.
+        lower: (D,) lower limits (-inf where unlimited); ``upper`` (D,) the upper ones.
 
     Returns:
         ``(dq, sigma, lam2)``: the step (D, *B) with ``lower <= q + dq <= upper``, and the unconstrained
