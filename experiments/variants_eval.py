@@ -92,11 +92,15 @@ def run_families(robot, families, args, vs: variants.ResidualSettings, say) -> d
     num_sets, num_goals = len(models), args.goals_per_set
     keys = jax.vmap(lambda k: jax.random.split(k, num_goals))(jax.random.split(jax.random.key(0), num_sets))
     ctx = pols[0].context(hyb)
+    ctx_one_branch = pols[0].context(dataclasses.replace(hyb, branches=False))
     outs = {}
-    for m in ("theta0", "joint_prior", "hybrid", "hybrid_residual", "fusion"):
+    extra = ("hybrid_residual_one_branch",) if getattr(args, "compare_branches", False) else ()
+    for m in ("theta0", "joint_prior", "hybrid", "hybrid_residual", "fusion", *extra):
         t1 = time.perf_counter()
         if m == "hybrid_residual":
             one = lambda mdl, p, k: variants.run_residual(ctx, mdl, p, k, vs)  # noqa: E731
+        elif m == "hybrid_residual_one_branch":  # the variant started from joint_prior (method.branches=false)
+            one = lambda mdl, p, k: variants.run_residual(ctx_one_branch, mdl, p, k, vs)  # noqa: E731
         else:
             fn = get_method(m)
             one = lambda mdl, p, k, fn=fn: (fn(ctx, mdl, p, k), jnp.zeros((1,)))  # noqa: E731
@@ -249,6 +253,8 @@ def main(argv=None):
     ap.add_argument("--ablation-updates", type=int, default=50)
     ap.add_argument("--rollouts", type=int, default=32)
     ap.add_argument("--skip-sawyer", action="store_true")
+    ap.add_argument("--compare-branches", action="store_true",
+                    help="families: also hybrid_residual with method.branches=false (started from joint_prior)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--tag", default="", help="write variants_eval_<tag>.json (parts run in parallel)")
     ap.add_argument("--merge", nargs="*", default=None, help="merge these part JSONs into variants_eval.json/.md")

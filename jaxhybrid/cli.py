@@ -189,7 +189,8 @@ def make_policy(cfg: dict, robot, demos):
                               c=float(opt["c"]), sigma_eps=float(opt["sigma_eps"]), weighting=str(opt["weighting"]),
                               prior=cfg["prior"]["kind"], prior_gain=float(cfg["prior"]["gain"]),
                               learning_rate=float(cfg["gradient"]["learning_rate"]),
-                              cmaes_sigma0=float(cfg["cmaes"]["sigma0"]))
+                              cmaes_sigma0=float(cfg["cmaes"]["sigma0"]),
+                              branches=bool(cfg["prior"].get("branches", True)))  # a bool by the schema
     start = cfg["robot"].get("start")
     if isinstance(start, (list, tuple)):
         start = np.asarray(start, float)
@@ -551,7 +552,22 @@ def enable_compile_cache(setting=None) -> str | None:
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # small ones too: many per run
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    share_compile_cache()
     return str(folder)
+
+
+#: Size bound of the compilation cache folder (least recently used entries are removed beyond it).
+CACHE_MAX_BYTES = 8 << 30
+
+
+def share_compile_cache(max_bytes: int = CACHE_MAX_BYTES) -> None:
+    """Make the persistent compilation cache safe for processes that share its folder (the jobs of a
+    parallel multirun, or a run beside a sweep): with a size bound JAX holds a file lock (``filelock``)
+    around every read and write of the folder; without one, a process can read an entry another one is
+    still writing."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_max_size", int(max_bytes))
 
 
 def _interrupted(out_dir: str, t_start: float) -> None:

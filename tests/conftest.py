@@ -6,20 +6,37 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import jax
-import pytest
+# The suite compiles hundreds of programs and runs each a few times: XLA:CPU's LLVM back end at its lowest
+# optimisation level compiles them ~20 % faster (the same operations, unoptimised machine code; measured on
+# tests/test_pose_ik.py: 80 -> 62 CPU-s). Set before JAX starts its back end; the command-line children the
+# tests start inherit it. A user's runs keep XLA's defaults; JAXHYBRID_TEST_XLA_FLAGS="" restores them here.
+_FLAGS = os.environ.get("JAXHYBRID_TEST_XLA_FLAGS",
+                        "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
+if _FLAGS not in os.environ.get("XLA_FLAGS", ""):  # the xdist workers inherit the controller's
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FLAGS).strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-# A compilation cache private to this process (each xdist worker gets its own folder, removed at
-# exit): a program compiled again in the same worker -- a loaded policy's, another test's identical
-# rollout -- is read back instead of compiled. Never shared between processes: JAX's cache has no
-# cross-process lock (the CLI children of test_resume/test_cli use their own folders).
-_JIT_CACHE = tempfile.mkdtemp(prefix="jaxhybrid-test-jit-")
-atexit.register(shutil.rmtree, _JIT_CACHE, True)
+# One compilation cache for the whole run: both xdist workers and every command-line child the tests
+# start (they find it in $JAXHYBRID_TEST_CACHE), so a program that several tests, processes or children
+# compile (the tiny command-line runs, a loaded policy's rollout) is compiled once and read back after.
+# JAX locks the folder around each read and write when the cache has a size bound (cli.share_compile_cache),
+# which makes it safe to share between processes. The controller (or a run without xdist) makes the
+# folder and removes it at exit; the workers inherit its name.
+_JIT_CACHE = os.environ.get("JAXHYBRID_TEST_CACHE")
+if not _JIT_CACHE:
+    _JIT_CACHE = tempfile.mkdtemp(prefix="jaxhybrid-test-jit-")
+    os.environ["JAXHYBRID_TEST_CACHE"] = _JIT_CACHE
+    atexit.register(shutil.rmtree, _JIT_CACHE, True)
 jax.config.update("jax_compilation_cache_dir", _JIT_CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+from jaxhybrid.cli import share_compile_cache  # noqa: E402
+
+share_compile_cache()
 
 # xdist runs whole files per worker (pyproject: --dist loadfile), so module fixtures are built once;
 # the files that take longest go first so the two workers end together (longest-first, from a full

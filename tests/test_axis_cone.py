@@ -97,7 +97,9 @@ def sawyer():
         demos = jh.load_demos(src, robot)
         cone = axis_cone.AxisCone(flag="upright", cone_deg=15.0)
         settings = MethodSettings(num_updates=2, num_rollouts=4)
-        with_cone = jh.HybridPolicy.fit(demos, robot, orientation=True, cone=cone, settings=settings)
+        # a fixed number of states: the automatic choice (its own tests: test_model_selection) would add
+        # its compiles to the fit and to every fold's fit here
+        with_cone = jh.HybridPolicy.fit(demos, robot, orientation=True, cone=cone, settings=settings, num_components=6)
     # the same fit without the constraint (the constraint is computed apart from the GMM fits)
     without = dataclasses.replace(with_cone, model=with_cone.model._replace(cone=None), cone=None, _compiled={})
     return robot, demos, with_cone, without

@@ -1,4 +1,8 @@
-"""The installed ``jaxhybrid`` command: run and evaluate on a user's robot and files, from any folder."""
+"""The installed ``jaxhybrid`` command: evaluate on a user's robot and files from any folder, and refusals.
+
+``jaxhybrid run`` on a user's robot and files: tests/test_submitit.py (its one run is also the reference of
+the submitit multirun there).
+"""
 
 import json
 import os
@@ -7,7 +11,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import jaxhybrid as jh
@@ -18,7 +21,7 @@ TINY = ["robot=custom", "robot.name=planar", "robot.start=demos", "demos=files",
         "optimizer.num_updates=2", "optimizer.num_rollouts=4", "cost.num_components=2", "figures=false"]
 
 
-_CACHE = os.environ.get("JAXHYBRID_TEST_CACHE") or tempfile.mkdtemp(prefix="jaxhybrid_cli_cache_")  # not ~/.cache
+_CACHE = os.environ.get("JAXHYBRID_TEST_CACHE") or tempfile.mkdtemp(prefix="jaxhybrid_cli_cache_")  # conftest's; not ~/.cache
 
 
 def _jaxhybrid(args, cwd, timeout=600):
@@ -47,32 +50,6 @@ def files(tmp_path_factory):
     demos = _planar_demos(robot, num=3)
     jh.save_npz(demos, d / "demos.npz")
     return d, demos
-
-
-def test_run_on_a_users_robot_and_demos_from_another_folder(files):
-    d, demos = files
-    goal = (demos.cartesian[0, -1] + [0.02, 0.0, 0.0]).round(4).tolist()
-    out = d / "run"
-    res = _jaxhybrid(["run", *TINY, f"robot.path={d / 'arm.xml'}", "robot.ee=ee", f"demos.path={d / 'demos.npz'}",
-                      f"task.goals=[{goal}]", "methods=[hybrid,theta0,joint_prior]", f"hydra.run.dir={out}"], cwd=d)
-    assert res.returncode == 0, res.stderr[-3000:]
-    m = json.loads((out / "metrics.json").read_text())
-    assert set(m["methods"]) == {"hybrid", "theta0", "joint_prior"}
-    for name, v in m["methods"].items():
-        assert max(v["goal_error_mm"]) < 1.0, name
-    assert m["policy"]["tau"] == pytest.approx(2.0)
-    assert (out / "policy.npz").is_file() and (out / ".hydra" / "config.yaml").is_file()
-    log = (out / "run.log").read_text()
-    assert "[hybrid]" in log  # the run's story is in hydra's log
-    assert "results (median over goals):" in log and "| joint_prior |" in log  # it ends with a table
-    loaded = jh.HybridPolicy.load(out / "policy.npz")
-    assert loaded.num_dofs == 3
-    traj = np.load(out / "trajectories.npz")
-    for name in ("hybrid", "theta0", "joint_prior"):  # every method's executed motion is kept
-        assert traj[f"{name}/q"].shape == (1, traj["time_s"].shape[0], 3)
-        csv = np.loadtxt(out / "trajectories" / f"{name}_goal0.csv", delimiter=",", skiprows=1)
-        np.testing.assert_allclose(csv[:, 1:4], traj[f"{name}/q"][0], rtol=1e-8, atol=1e-9)
-        np.testing.assert_allclose(csv[-1, 4:7], m["goals"][0], atol=1e-3)  # the hand ends at the goal
 
 
 def test_evaluate_leave_one_out_from_the_command_line(files):

@@ -48,7 +48,7 @@ def test_sweep_and_collect_from_the_command_line(tmp_path):
     bin_dir = str(Path(sys.executable).parent)  # the environment's console scripts (pip install puts jaxhybrid there)
     assert shutil.which("jaxhybrid", path=bin_dir), f"no jaxhybrid command in {bin_dir}: pip install -e . first"
     env = dict(os.environ, PATH=bin_dir + os.pathsep + os.environ.get("PATH", ""), MPLBACKEND="Agg",
-               JAXHYBRID_CACHE_DIR=str(tmp_path / "jit"))
+               JAXHYBRID_CACHE_DIR=os.environ.get("JAXHYBRID_TEST_CACHE") or str(tmp_path / "jit"))
     out = tmp_path / "sweep"
     res = subprocess.run(["bash", str(EXAMPLES / "sweep_and_collect.sh"), "--quick", str(out)], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=900)

@@ -33,10 +33,11 @@ def test_tiny_experiment_writes_figures_and_metrics(tmp_path, monkeypatch):
     metrics = experiment.write(st, experiment.evaluate(st), progress=lines.append)
     # the one compiled evaluation call, sliced into runs / theta = 0 / Fig. 4's evolution, against
     # a rollout per (goal, theta) on its own
-    one = jax.jit(lambda p, th: hybrid.evaluate_rollout(st.kin, st.model, p, th, st.nspace, st.params, st.hconfig))
+    rollout = jax.jit(lambda p, th: hybrid.evaluate_rollout(st.kin, st.model, p, th, st.nspace, st.params, st.hconfig))
+    one = lambda p, th: rollout(p, np.asarray(th, np.float32))  # noqa: E731  (one argument type: one compile)
     pick = experiment.evolution_updates(st.num_updates)
     for g in range(st.num_goals):
-        prob = jax.tree.map(lambda a: a[g], st.problems)
+        prob = jax.tree.map(np.asarray, jax.tree.map(lambda a: a[g], st.problems))
         for r in range(st.num_runs):
             ref = one(prob, st.theta[g, r])
             np.testing.assert_allclose(st.final.cost.total[g, r], ref.cost.total, rtol=1e-4)
@@ -60,9 +61,9 @@ def test_tiny_experiment_writes_figures_and_metrics(tmp_path, monkeypatch):
     from jaxhybrid.methods.registry import MethodContext, MethodSettings, get_method
 
     ctx = MethodContext(st.kin, st.nspace, st.params, st.hconfig, MethodSettings())
+    fusion = jax.jit(lambda p: get_method("fusion")(ctx, st.model, p, jax.random.key(0)))
     for g in range(st.num_goals):
-        prob = jax.tree.map(lambda a: a[g], st.problems)
-        own = jax.jit(lambda p: get_method("fusion")(ctx, st.model, p, jax.random.key(0)))(prob)
+        own = fusion(jax.tree.map(lambda a: a[g], st.problems))
         got = saved["goals"][f"goal{g}"]["fusion"]
         assert got["goal_error_mm"] == pytest.approx(float(own.goal_error) * 1e3, abs=1e-3)
         want = np.degrees(np.sqrt(np.mean((np.asarray(own.q) - st.truth_q[g]) ** 2)))

@@ -96,8 +96,11 @@ def test_em_step_log_likelihood_is_of_old_gmm():
     assert float(jnp.mean(log_likelihood(g1, xj))) >= float(ll) - 1e-5  # EM never decreases the likelihood
 
 
+@jax.enable_x64(True)
 def test_jit_equals_eager_and_vmap_equals_loop():
-    xs = jnp.stack([jnp.asarray(_data(seed=s), jnp.float32) for s in (2, 3)])
+    """In float64: 40 EM iterations amplify float32 rounding (a different operation order in the
+    batched, single and eager programs) to ~1e-3 of the means, which would hide a real difference."""
+    xs = jnp.stack([jnp.asarray(_data(seed=s), jnp.float64) for s in (2, 3)])
     inits = jax.vmap(lambda x: init_kbins(x, 3))(xs)
     cfg = EMConfig(max_iter=40, tol=1e-5)
     batched, binfo = jax.jit(jax.vmap(lambda x, g: fit_gmm(x, g, cfg)))(xs, inits)
@@ -105,10 +108,11 @@ def test_jit_equals_eager_and_vmap_equals_loop():
         init_i = GMM(*(a[i] for a in inits))
         single, sinfo = fit_jit(xs[i], init_i, config=cfg)
         eager, einfo = fit_gmm(xs[i], init_i, cfg)
-        np.testing.assert_allclose(np.asarray(batched.means[i]), np.asarray(single.means), atol=1e-4)
-        np.testing.assert_allclose(np.asarray(batched.covariances[i]), np.asarray(single.covariances), atol=1e-4)
+        assert single.means.dtype == jnp.float64
+        np.testing.assert_allclose(np.asarray(batched.means[i]), np.asarray(single.means), atol=1e-9)
+        np.testing.assert_allclose(np.asarray(batched.covariances[i]), np.asarray(single.covariances), atol=1e-9)
         assert int(binfo.num_iter[i]) == int(sinfo.num_iter)
-        np.testing.assert_allclose(np.asarray(eager.means), np.asarray(single.means), atol=1e-4)
+        np.testing.assert_allclose(np.asarray(eager.means), np.asarray(single.means), atol=1e-9)
         assert int(einfo.num_iter) == int(sinfo.num_iter)
 
 

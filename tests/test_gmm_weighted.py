@@ -12,7 +12,7 @@ from jaxhybrid.primitives.dmp import make_dmp_params
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.primitives.gmm import GMM, EMConfig, em_step, fit_gmm, init_kbins, moments_from_responsibilities
 
-TOL32 = 5e-4  # relative to each array's largest entry
+TOL64 = 1e-7
 fit_jit = jax.jit(fit_gmm, static_argnames="config")
 pdmp_jit = jax.jit(pdmp.fit_prob_dmp, static_argnames=("num_components", "em_config"))
 
@@ -155,12 +155,16 @@ def test_padded_prob_dmp_equals_unpadded_coman(coman_demos):
             assert int(info.num_iter) == int(ref_info.num_iter)
 
 
+@jax.enable_x64(True)
 def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
     """fit_model pads M=3 to 4: the jitted fit compiles once (per space) for both, and the padded
-    model equals the unpadded one (pad_demos=False)."""
+    model equals the unpadded one (pad_demos=False). In float64: in float32 the demos' order alone moves
+    an EM result by up to ~1e-3 of its scale, depending on the compiler's operation order."""
     robot, t, x, q = coman_demos
     kin = robot.chain()
-    config = hybrid.HybridConfig(em=EMConfig(max_iter=40, tol=1e-6))  # settings used by no other test: cold cache
+    # settings used by no other test: cold cache; a fixed number of states (the automatic choice, with its
+    # padded demos, is test_model_selection's)
+    config = hybrid.HybridConfig(num_components=4, em=EMConfig(max_iter=40, tol=1e-6))
     demos3 = jh.make_demonstrations(list(t[:3]), list(x[:3]), list(q[:3]))
     demos4 = jh.make_demonstrations(list(t), list(x), list(q))
     before = hybrid._fit_jit._cache_size()
@@ -172,15 +176,15 @@ def test_fit_model_three_and_four_demos_share_one_compile(coman_demos):
     assert after4 == after3  # 4 demos reuse the compile of 3 padded to 4
     plain3, plain_infos3 = hybrid.fit_model(demos3, robot, kin, config=config, pad_demos=False)
     assert hybrid._fit_jit._cache_size() == after4 + 2  # unpadded M=3 is a new shape
-    # float32: reordering the demos alone moves an EM result by ~1e-4 of its scale
+    assert model3.q_start.dtype == jnp.float64
     for got, ref in ((model3.cart, plain3.cart), (model3.joint, plain3.joint)):
         for a, b in ((got.gmm, ref.gmm), (got.forcing_mean, ref.forcing_mean), (got.forcing_cov, ref.forcing_cov)):
             for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
-                np.testing.assert_allclose(u, v, atol=TOL32 * float(np.abs(v).max()))
+                np.testing.assert_allclose(u, v, atol=TOL64 * float(np.abs(v).max()))
     per_demo = ("q_demos", "demo_weight")  # one row per fitted demo: the padded model has a weight-0 copy more
     for a, b in zip(jax.tree.leaves(model3._replace(**{f: None for f in per_demo})),
                     jax.tree.leaves(plain3._replace(**{f: None for f in per_demo}))):
-        np.testing.assert_allclose(a, b, atol=TOL32 * max(float(np.abs(b).max()), 1e-6))
+        np.testing.assert_allclose(a, b, atol=TOL64 * max(float(np.abs(b).max()), 1e-6))
     w = np.asarray(model3.demo_weight)
     np.testing.assert_array_equal(w > 0, [True, True, True, False])
     np.testing.assert_allclose(np.asarray(model3.q_demos)[w > 0], np.asarray(plain3.q_demos), rtol=1e-6)

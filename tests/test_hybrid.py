@@ -1,5 +1,5 @@
 """The hybrid problem (Algorithm 1): rollout cost vs an independent NumPy/MuJoCo-C reference,
-batching, bad input, and a short optimisation on COMAN."""
+batching, bad input, on COMAN (the short optimisation on this model: the README quick start, test_readme)."""
 
 import jax
 import jax.numpy as jnp
@@ -12,7 +12,6 @@ from jaxhybrid.kinematics import nullspace
 from jaxhybrid.demos.demonstrations import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.paper.coman import coman
-from jaxhybrid.methods.search import SearchConfig, make_search_params, run_search
 from jaxhybrid.paper.teacher import coman_teacher
 
 NUM_STEPS = 200
@@ -124,19 +123,13 @@ def test_gradient_matches_finite_differences(setup, rollout):
     np.testing.assert_allclose(float(deriv), fd, rtol=5e-2, atol=1e-3 * abs(float(f(theta))))
 
 
-def test_baseline_reaches_goal_and_search_lowers_cost(setup, rollout):
+def test_baseline_reaches_the_goal(setup):
+    """The README quick start's goal (its search on this model, 32 rollouts x 100 updates, lowering J
+    with the IK still at the goal: test_readme.test_quick_start_runs, which runs it as pasted)."""
     _, kin, _, _, params, model, ns, _ = setup
-    # the README quick start's goal and search, written as there: the fixture is its model too, so
-    # the compiled search is shared with test_readme through the session's compilation cache
     problem = hybrid.make_problem(model, jnp.array([0.35, -0.2, 0.2]))
     base = jax.jit(lambda: hybrid.baseline(kin, model, problem, ns, params))()
     assert float(base.goal_error) < 1e-3
-    cost = lambda th: hybrid.batch_cost(kin, model, problem, th, ns, params)  # noqa: E731
-    theta, trace = jax.jit(lambda k: run_search(k, cost, jnp.zeros(10), make_search_params(10),
-                                                SearchConfig(32, 100)))(jax.random.key(0))
-    assert float(trace.cost[-1]) < float(trace.cost[0])
-    res = rollout(problem, theta)
-    assert float(res.ik_goal_error) < 1e-3
 
 
 def test_unreachable_goal_runs_and_is_reported(setup, rollout):

@@ -232,19 +232,22 @@ def test_singular_postures_give_finite_steps_equal_to_lstsq_where_undamped(which
                     [3.0, 2.0, -2.5, 3.0, 2.0, -3.0]]
     kin = robot.chain()
     params = ik.make_ik_params()
+    # one compiled step and one compiled fk/Jacobian for every posture and step (eagerly, each call
+    # dispatched its chain walk again)
+    step = jax.jit(lambda q, dxi: ik.ik_increment(kin, q, dxi, jnp.zeros(kin.num_dofs), 0.01, params))
+    fk_and_jacobian = jax.jit(kin.fk_and_jacobian)
     rng = np.random.default_rng(0)
     for q in postures:
         q = jnp.asarray(q, jnp.float32)
-        jac = np.asarray(kin.jacobian(q), float)
+        p0, jac = (np.asarray(a, float) for a in fk_and_jacobian(q))
         for dxi in [np.array([0.01, 0.0, 0.0]), np.array([0.0, 0.01, 0.0]), np.array([0.0, 0.0, 0.01]),
                     rng.normal(size=3) * 0.01]:
-            dq, sigma = ik.ik_increment(kin, q, jnp.asarray(dxi, jnp.float32), jnp.zeros(kin.num_dofs), 0.01, params)
+            dq, sigma = step(q, jnp.asarray(dxi, jnp.float32))
             assert np.all(np.isfinite(np.asarray(dq))) and np.isfinite(float(sigma)), (q, dxi)
             if float(sigma) >= float(params.singular_threshold):
                 ref = np.linalg.lstsq(jac, dxi, rcond=1e-5)[0]
                 np.testing.assert_allclose(np.asarray(dq), ref, atol=2e-5)
         # the checked pass from the exact singular posture stays finite too
-        p0 = np.asarray(kin.fk(q))
         path = ik.straight_path(p0, p0 + np.array([-0.03, 0.02, 0.01 if which != "planar" else 0.0]), 15)
         res = ik.ik_pass_checked(kin, np.asarray(q), path, np.zeros(kin.num_dofs), ConstantVelocity(kin.num_dofs),
                                  np.ones(15), 0.01)

@@ -95,7 +95,9 @@ def test_chain_as_jit_argument_matches_closure():
 
 @pytest.mark.parametrize("x64", [False, True])
 def test_mjx_matches_mujoco_c(x64):
-    robot = coman()
+    """float64 on COMAN (to 1e-9); float32 on the odd chain (slide, joint ref, held joint, quats, site ee):
+    an MJX compile is ~2x shorter on its 5 bodies than on COMAN's 12 (9 vs 22 s)."""
+    robot = coman() if x64 else _robots()["odd_site"]
     _check_backend(robot.mjx, robot, 100, x64, vmap=False)
 
 
@@ -112,15 +114,19 @@ def test_mjx_jacobian_methods_agree():
 
 
 def test_jacobian_matches_finite_differences():
+    eps = 1e-6
+
+    def everything(kin, q):  # one compile per robot (eagerly, every fk call dispatched its chain walk again)
+        shifts = eps * jnp.eye(kin.num_dofs, dtype=q.dtype)
+        fd = (jax.vmap(kin.fk)(q[None] + shifts) - jax.vmap(kin.fk)(q[None] - shifts)).T / (2 * eps)
+        return kin.jacobian(q), fd, jax.jacfwd(kin.fk)(q)
+
     with jax.enable_x64(True):
         for name, robot in _robots().items():
-            kin = robot.chain()
             q = jnp.asarray(robot.random_q(np.random.default_rng(3), 1)[0])
-            eps = 1e-6
-            fd = np.stack([(kin.fk(q.at[i].add(eps)) - kin.fk(q.at[i].add(-eps))) / (2 * eps)
-                           for i in range(kin.num_dofs)], axis=1)
-            np.testing.assert_allclose(kin.jacobian(q), fd, atol=1e-8, err_msg=name)
-            np.testing.assert_allclose(jax.jacfwd(kin.fk)(q), kin.jacobian(q), atol=1e-12, err_msg=name)
+            jac, fd, fwd = jax.jit(everything)(robot.chain(), q)
+            np.testing.assert_allclose(jac, fd, atol=1e-8, err_msg=name)
+            np.testing.assert_allclose(fwd, jac, atol=1e-12, err_msg=name)
 
 
 def test_pytree_and_interface():

@@ -125,3 +125,68 @@ def test_methods_that_execute_the_ik_keep_the_limits_by_default():
     # reached within the tolerance, or flagged (reached False and a warning): never silently missed
     assert reached == (err <= 1e-3), out
     assert reached or flagged, out
+
+
+def test_six_d_step_equals_the_box_constrained_damped_least_squares():
+    """The full-pose step (pose_ik.limited_pose_step) on COMAN's 10 joints: where two joints would cross
+    their limits, the box-constrained optimum of ||J_W dq - W r||^2 + lambda^2 ||dq - v dt||^2 (SciPy);
+    with wide limits, exactly the unconstrained pose_dls_step."""
+    from jaxhybrid.kinematics import pose_ik
+    from jaxhybrid.kinematics.pose import pose_kinematics
+    from jaxhybrid.paper.coman import coman
+
+    with jax.enable_x64(True):
+        robot = coman()
+        pkin = pose_kinematics(robot)
+        q = jnp.asarray(robot.random_q(np.random.default_rng(5), 1)[0])
+        _, _, jac = pkin.fk_pose_and_jacobian(q)
+        rows = jac * jnp.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])[:, None]
+        r = jnp.array([0.02, -0.01, 0.015, 0.01, 0.02, -0.01])
+        v = jnp.linspace(-0.2, 0.3, 10)
+        dt = 0.05
+        params = pose_ik.make_pose_ik_params(damping=0.05, singular_threshold=1e-3)
+        u = [jnp.asarray(1.0 / np.sqrt(6.0))] * 6
+        dq0, sigma, lam2, _ = pose_ik.pose_dls_step(rows, r, v, dt, params, u)
+        assert float(lam2) == 0.0
+        wide = pose_ik.limited_pose_step(rows, r, v, dt, params, u, q, np.full(10, -9.0), np.full(10, 9.0))
+        np.testing.assert_array_equal(wide[0], dq0)
+        lower, upper = np.full(10, -9.0), np.full(10, 9.0)
+        for j in np.argsort(-np.abs(np.asarray(dq0)))[:2]:  # the two joints that move most stop half-way
+            bound = float(q[j] + 0.5 * dq0[j])
+            (upper if dq0[j] > 0 else lower)[j] = bound
+        dq, sigma_l, lam2_l, _ = pose_ik.limited_pose_step(rows, r, v, dt, params, u, q, lower, upper)
+        dq = np.asarray(dq)
+        assert float(sigma_l) == pytest.approx(float(sigma), rel=1e-12) and float(lam2_l) == 0.0
+        assert np.all(np.asarray(q) + dq <= upper + 1e-12) and np.all(np.asarray(q) + dq >= lower - 1e-12)
+        w = 1e4
+        a = np.vstack([w * np.asarray(rows), np.eye(10)])
+        b = np.concatenate([w * np.asarray(r), np.asarray(v) * dt])
+        ref = lsq_linear(a, b, bounds=(lower - np.asarray(q), upper - np.asarray(q)), tol=1e-14, lsmr_tol=1e-14).x
+        np.testing.assert_allclose(dq, ref, atol=1e-5)
+
+
+def test_full_pose_methods_keep_the_limits_by_default():
+    """A full-pose policy on COMAN with limits tightened around its demonstrations: theta0 with eq. 6
+    (enforce_limits=False) leaves them, the default executed pass keeps them and still reaches the pose."""
+    import dataclasses
+
+    import jaxhybrid as jh
+    from jaxhybrid.paper.coman import coman
+    from jaxhybrid.paper.teacher import coman_teacher, teacher_demos
+
+    robot = coman()
+    teacher = coman_teacher(robot, "handshake", duration=2.0, num_steps=80)
+    demos, _ = teacher_demos(robot, teacher, [0.25, -0.20, 0.15], 4, seed=0)
+    q = np.asarray(demos.joints)
+    tight = dataclasses.replace(robot, lower=q.min(axis=(0, 1)) - 0.02, upper=q.max(axis=(0, 1)) + 0.02)
+    goal = np.array([0.30, -0.22, 0.18])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # EM convergence notes on these tiny demos
+        kept = jh.HybridPolicy.fit(demos, tight, tau=2.0, orientation=True, num_components=3)
+        free = jh.HybridPolicy.fit(demos, tight, tau=2.0, orientation=True,
+                                   config=jh.HybridConfig(num_components=3, enforce_limits=False))
+    eq6 = free.adapt(goal, method="theta0")
+    assert int(eq6.num_beyond_limits) > 0, "the goal should ask the eq.-6 pass beyond the tightened limits"
+    res = kept.adapt(goal, method="theta0")
+    assert int(res.num_beyond_limits) == 0 and float(res.limit_violation) == 0.0
+    assert float(res.goal_error) < 1e-3 and np.degrees(float(res.goal_angle_error)) < 0.5

@@ -1,5 +1,5 @@
-"""The gradient variant through MJX's differentiable kinematics: float64 gradient vs finite
-differences and vs the chain backend's gradient (short horizon, CPU)."""
+"""The gradient variant through MJX's differentiable kinematics: float64 reverse-mode gradient vs finite
+differences and vs the chain backend's (forward-mode) gradient (short horizon, CPU)."""
 
 import jax
 import jax.numpy as jnp
@@ -35,9 +35,13 @@ def test_mjx_gradient_matches_finite_differences_and_chain(policies):
         grads = {}
         for name, pol in pols.items():
             assert pol.model.q_start.dtype == jnp.float64
-            # one float64 compile per backend: the reverse-mode gradient and, at the shifted thetas, the
-            # costs of the central differences come from the same program
-            value_and_grad = jax.jit(jax.value_and_grad(_cost_fn(pol, goal)))
+            # one float64 compile per backend: the gradient and, at the shifted thetas, the costs of the
+            # central differences come from the same program. MJX (the subject) in reverse mode, as the
+            # gradient method differentiates; the chain backend's reference in forward mode (a compile half
+            # as long: 36 vs 73 s on a loaded CPU; the chain's reverse mode through the IK pass: test_ik)
+            cost = _cost_fn(pol, goal)
+            value_and_grad = jax.jit(jax.value_and_grad(cost) if name == "mjx" else
+                                     (lambda th, cost=cost: (cost(th), jax.jacfwd(cost)(th))))
             g = np.asarray(value_and_grad(theta)[1])
             fn = lambda th: value_and_grad(th)[0]  # noqa: E731
             eps = 1e-6

@@ -118,11 +118,12 @@ def test_pose_goal_is_reached_and_sigma_estimate(x64):
     import mujoco
     mujoco.mju_mat2Quat(ref_q, mat.reshape(-1))
     assert np.degrees(float(qt.quat_angle(quats[-1], ref_q))) < 0.5
-    # min_sigma against numpy eigvalsh of the weighted Jacobian along the trajectory
+    # min_sigma against numpy eigvalsh of the weighted Jacobian along the trajectory (MuJoCo C's Jacobian:
+    # independent, and 119 eager pose_jacobian calls took ~35 s of op-by-op dispatch)
     w = float(params.orientation_weight)
     exact = []
     for q in np.asarray(res.q[:-1]):
-        jac = np.asarray(pkin.pose_jacobian(jnp.asarray(q))).copy()
+        jac = reference_pose_and_jacobian(robot, q)[2]
         jac[3:] *= w
         exact.append(np.sqrt(np.linalg.eigvalsh(jac @ jac.T)[0]))
     assert float(res.min_sigma) >= min(exact) * (1 - 1e-9)

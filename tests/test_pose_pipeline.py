@@ -18,6 +18,7 @@ from jaxhybrid.app import evaluate
 from jaxhybrid.methods import hybrid
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.methods.registry import MethodSettings
+from jaxhybrid.kinematics.pose import reference_pose_and_jacobian
 from jaxhybrid.paper.coman import coman
 from jaxhybrid.paper.teacher import coman_teacher, teacher_demos
 from jaxhybrid.app.policy import HybridPolicy
@@ -48,9 +49,9 @@ def test_every_method_reaches_the_goal_pose(setup):
         assert np.degrees(res.goal_angle_error) < 0.5, method
         assert bool(res.reached), method
         np.testing.assert_allclose(np.linalg.norm(res.ee_quat, axis=-1), 1.0, atol=1e-5)
-        # the reported angles are those of the executed joints (MuJoCo-checked pose FK), independently
-        fk_quat = np.asarray(jax.vmap(policy.kin.fk_pose)(jnp.asarray(res.q))[1])
-        np.testing.assert_allclose(np.degrees(float(quat_angle(fk_quat[-1], goal_quat))),
+        # the reported angles are those of the executed joints, independently (MuJoCo C's hand frame)
+        final = Rotation.from_matrix(reference_pose_and_jacobian(robot, np.asarray(res.q[-1], float))[1])
+        np.testing.assert_allclose(np.degrees((final * Rotation.from_quat(goal_quat, scalar_first=True).inv()).magnitude()),
                                    np.degrees(float(res.goal_angle_error)), atol=1e-3)
         if method in ("theta0", "joint_prior", "hybrid_residual"):  # the IK pass itself is executed
             assert np.degrees(res.path_angle_rms) < 0.5, method
@@ -75,14 +76,18 @@ def test_pose_path_starts_at_the_hand_and_ends_on_the_goal_pose(setup):
 
 
 def test_batched_goals_equal_one_goal_at_a_time(setup):
+    """Goals and orientations batched through adapt's vmap, with the default method of full-pose policies
+    (joint_prior; its single-goal program is test_every_method's). The batched search with its per-goal
+    keys is checked on the planar arm (test_policy); the batched pose search compiled in 53 s here."""
     robot, demos, policy, goal_quat = setup
+    assert policy.default_method == "joint_prior"
     goals = np.stack([GOAL, GOAL + [0.02, 0.01, -0.02]])
     quats = np.stack([goal_quat, np.asarray(policy.model.quat_final_mean)])
     key = jax.random.key(3)
-    batch = policy.adapt(goals, key, method="hybrid", goal_quat=quats)
+    batch = policy.adapt(goals, key, goal_quat=quats)
     keys = jax.random.split(key, 2)
     for i in range(2):
-        one = policy.adapt(goals[i], keys[i], method="hybrid", goal_quat=quats[i])
+        one = policy.adapt(goals[i], keys[i], method="joint_prior", goal_quat=quats[i])
         np.testing.assert_allclose(batch.q[i], one.q, atol=1e-4)
         np.testing.assert_allclose(batch.goal_angle_error[i], one.goal_angle_error, atol=1e-5)
 
@@ -91,16 +96,17 @@ def test_pose_cost_mismatch_matches_a_numpy_reference(setup):
     """J_e of theta = 0 from the 6-D IK increments against NumPy's pseudo-inverse (no damping acts)."""
     robot, demos, policy, goal_quat = setup
     prob = policy.problem(GOAL, goal_quat=goal_quat)
-    ctx = policy.context()
-    theta = jnp.zeros((policy.nullspace.num_params,))
-    res = jax.jit(lambda p: hybrid.evaluate_rollout(ctx.kin, policy.model, p, theta, ctx.nullspace, ctx.params,
-                                                     ctx.config))(prob)
+    # joint_dmp0 is evaluate_rollout at theta = 0 (the joint DMP towards g_q*(0) and its cost), compiled
+    # for test_every_method already
+    res = policy.adapt(GOAL, method="joint_dmp0", goal_quat=goal_quat)
+    np.testing.assert_array_equal(res.theta, 0.0)
+    np.testing.assert_allclose(res.path, prob.path)
     q = np.asarray(res.q, float)
     quats = np.asarray(prob.quat, float)
     path = np.asarray(prob.path, float)
     w = float(hybrid.pose_ik_params(policy.params).orientation_weight)
     weight = np.diag([1, 1, 1, w, w, w])
-    jac = np.asarray(jax.vmap(policy.kin.pose_jacobian)(jnp.asarray(q[:-1], jnp.float32)), float)
+    jac = np.array([reference_pose_and_jacobian(robot, qn)[2] for qn in q[:-1]])  # MuJoCo C
     prec = np.asarray(policy.model.precisions, float)
     total = 0.0
     for n in range(1, len(q)):

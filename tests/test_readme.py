@@ -24,9 +24,10 @@ def test_quick_start_runs():
     code = _blocks("python")[0]
     namespace = {}
     exec(compile(code, "README.md", "exec"), namespace)
-    result = namespace["result"]
+    result, trace = namespace["result"], namespace["trace"]
     assert float(result.goal_error) < 1e-3
-    assert float(result.cost.total) < float(namespace["trace"].cost[0])
+    assert float(result.cost.total) < float(trace.cost[0]) and float(trace.cost[-1]) < float(trace.cost[0])
+    assert float(result.ik_goal_error) < 1e-3  # the IK pass at theta* still reaches the goal
 
 
 def test_your_robot_example_runs(tmp_path, monkeypatch):

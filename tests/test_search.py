@@ -160,8 +160,9 @@ def test_hybrid_parts_sum_to_the_trace_cost_and_equal_evaluate_rollout():
     np.testing.assert_allclose(trace.cost, trace_tot.cost, rtol=1e-6)
     assert trace.parts.shape == (4, 3) and np.all(np.asarray(trace.parts) > 0)
     np.testing.assert_allclose(np.asarray(trace.parts, float) @ np.asarray(hp.gamma, float), trace.cost, rtol=1e-5)
+    rollout_cost = jax.jit(lambda th: hybrid.evaluate_rollout(kin, model, problem, th, ns, hp, hc).cost)  # one compile
     for u in range(4):
-        ref = hybrid.evaluate_rollout(kin, model, problem, trace.theta[u], ns, hp, hc).cost
+        ref = rollout_cost(trace.theta[u])
         np.testing.assert_allclose(trace.parts[u], [ref.mismatch, ref.limits, ref.smoothness], rtol=1e-5, err_msg=f"update {u}")
         np.testing.assert_allclose(trace.cost[u], ref.total, rtol=1e-5)
     assert np.ptp(np.asarray(trace.parts)[:, 0]) > 0  # the search moves theta, so the parts change

@@ -1,7 +1,10 @@
-"""The cluster path, exercised locally: a multirun through hydra's ``submitit_local`` launcher.
+"""``jaxhybrid run`` on a user's robot and demonstration files, and the cluster path exercised locally: a
+multirun of the same job through hydra's ``submitit_local`` launcher.
 
 ``submitit_slurm`` runs the same job function (docs/sweeps.md), so a multirun that works here -
 each job folder with its own log, config, result, or error - is the cluster path minus the queue.
+One default-launcher run is both the subject of the user-run test and the submitit jobs' reference
+(a command-line run is a fresh process that compiles its programs again).
 """
 
 import json
@@ -18,9 +21,8 @@ import jaxhybrid as jh
 from jaxhybrid.app import collect
 from tests.test_policy import _planar_demos
 
-pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
-
 REPO = Path(__file__).resolve().parents[1]
+METHODS = ("hybrid", "theta0", "joint_prior")
 
 
 def _jaxhybrid(args, cwd, cache):
@@ -38,31 +40,65 @@ def _job_by_c(folder: Path) -> dict:
     return jobs
 
 
-def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
+@pytest.fixture(scope="module")
+def user_run(tmp_path_factory):
+    """A tiny ``jaxhybrid run`` through the default launcher on a user's robot file and demonstration
+    file, run from their folder into a fresh compilation cache: (folder, job arguments, demos, the run's
+    folder, its process result, its cache folder)."""
+    d = tmp_path_factory.mktemp("user")
     robot = jh.planar_arm(3)
+    (d / "arm.xml").write_text(jh.kinematics.robot.planar_xml(3))
     demos = _planar_demos(robot, num=3)
-    jh.save_npz(demos, tmp_path / "demos.npz")
+    jh.save_npz(demos, d / "demos.npz")
     goal = (demos.cartesian[0, -1] + [0.02, 0.0, 0.0]).round(4).tolist()
-    tiny = ["robot=custom", "robot.name=planar", "robot.start=demos", "demos=files", f"demos.path={tmp_path / 'demos.npz'}",
-            "demos.num_steps=null", "task.tau=null", f"task.goals=[{goal}]", "optimizer.num_updates=2",
-            "optimizer.num_rollouts=4", "cost.num_components=2", "figures=false", "methods=[hybrid,theta0]"]
-    # first the job through the default launcher, alone: it compiles every program of the job into a
-    # fresh compilation cache. The launcher's jobs below run at once and JAX's cache has no
-    # cross-process lock, so they must only read it: they need no program the single run did not
-    # write (the same job; c is a traced argument, and the bad job stops before the search), an entry
-    # is never rewritten, and without a size limit a read writes nothing.
-    cache = tmp_path / "jit"
-    single = tmp_path / "single"
-    res = _jaxhybrid(["run", *tiny, "optimizer.c=3", f"hydra.run.dir={single}"], cwd=tmp_path, cache=cache)
+    job = ["robot=custom", "robot.name=planar", "robot.start=demos", f"robot.path={d / 'arm.xml'}", "robot.ee=ee",
+           "demos=files", f"demos.path={d / 'demos.npz'}", "demos.num_steps=null", "task.tau=null",
+           f"task.goals=[{goal}]", "optimizer.num_updates=2", "optimizer.num_rollouts=4", "cost.num_components=2",
+           "figures=false", f"methods=[{','.join(METHODS)}]"]
+    out, cache = d / "run", d / "jit"
+    res = _jaxhybrid(["run", *job, f"hydra.run.dir={out}"], cwd=d, cache=cache)
+    return d, job, demos, out, res, cache
+
+
+def test_run_on_a_users_robot_and_demos_from_another_folder(user_run):
+    _, _, demos, out, res, _ = user_run
+    assert res.returncode == 0, res.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["methods"]) == set(METHODS)
+    for name, v in m["methods"].items():
+        assert max(v["goal_error_mm"]) < 1.0, name
+    assert m["policy"]["tau"] == pytest.approx(2.0)
+    assert (out / "policy.npz").is_file() and (out / ".hydra" / "config.yaml").is_file()
+    log = (out / "run.log").read_text()
+    assert "[hybrid]" in log  # the run's story is in hydra's log
+    assert "results (median over goals):" in log and "| joint_prior |" in log  # it ends with a table
+    loaded = jh.HybridPolicy.load(out / "policy.npz")
+    assert loaded.num_dofs == 3
+    traj = np.load(out / "trajectories.npz")
+    for name in METHODS:  # every method's executed motion is kept
+        assert traj[f"{name}/q"].shape == (1, traj["time_s"].shape[0], 3)
+        csv = np.loadtxt(out / "trajectories" / f"{name}_goal0.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(csv[:, 1:4], traj[f"{name}/q"][0], rtol=1e-8, atol=1e-9)
+        np.testing.assert_allclose(csv[-1, 4:7], m["goals"][0], atol=1e-3)  # the hand ends at the goal
+
+
+def test_submitit_local_multirun_works_like_the_default_launcher(user_run):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    d, job, _, single, res, cache = user_run
     assert res.returncode == 0, res.stderr[-3000:]
     ref = json.loads((single / "metrics.json").read_text())
+    # the default-launcher run, alone, compiled every program of the job into its fresh cache. The
+    # launcher's jobs below run at once and JAX's cache has no cross-process lock, so they must only
+    # read it: they need no program the single run did not write (the same job; c is a traced argument,
+    # and the bad job stops before the search), an entry is never rewritten, and without a size limit a
+    # read writes nothing.
     written = sorted(p.relative_to(cache) for p in cache.rglob("*"))
     assert written
 
-    sweep_dir = tmp_path / "multirun"
+    sweep_dir = d / "multirun"
     # two tiny jobs, one of them with a bad setting: the other must finish all the same
-    res = _jaxhybrid(["run", "-m", "hydra/launcher=submitit_local", *tiny, "optimizer.c=3,-1",
-                      f"hydra.sweep.dir={sweep_dir}"], cwd=tmp_path, cache=cache)
+    res = _jaxhybrid(["run", "-m", "hydra/launcher=submitit_local", *job, "optimizer.c=3,-1",
+                      f"hydra.sweep.dir={sweep_dir}"], cwd=d, cache=cache)
     # the sweep ran to its end, and its exit status says a job failed, naming that job's folder
     assert res.returncode == 1, res.stderr[-3000:]
     assert "1 job(s) of the multirun failed" in res.stderr
@@ -70,10 +106,10 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     jobs = _job_by_c(sweep_dir)
     assert set(jobs) == {"3", "-1"}
     good, bad = jobs["3"], jobs["-1"]
-    for job in (good, bad):  # each job folder: its own config and log
-        assert (job / ".hydra" / "config.yaml").is_file() and (job / "run.log").is_file()
+    for folder in (good, bad):  # each job folder: its own config and log
+        assert (folder / ".hydra" / "config.yaml").is_file() and (folder / "run.log").is_file()
     metrics = json.loads((good / "metrics.json").read_text())
-    assert set(metrics["methods"]) == {"hybrid", "theta0"}
+    assert set(metrics["methods"]) == set(METHODS)
     assert "[hybrid]" in (good / "run.log").read_text()
     assert not (good / "error.txt").exists() and not (bad / "metrics.json").exists()
     assert "method.c" in (bad / "error.txt").read_text() and "method.c" in (bad / "run.log").read_text()
@@ -81,14 +117,15 @@ def test_submitit_local_multirun_works_like_the_default_launcher(tmp_path):
     assert list((sweep_dir / ".submitit").glob("*/*_log.out"))  # submitit's own per-job logs
     assert sorted(p.relative_to(cache) for p in cache.rglob("*")) == written  # the jobs only read the cache
 
-    # the same job through the default launcher gave the same result (CPU: bitwise)
-    for name in ("hybrid", "theta0"):
+    # the same job through the default launcher (c = 3, its default) gave the same result (CPU: bitwise)
+    assert ref["settings"]["optimizer"]["c"] == 3
+    for name in METHODS:
         for k in ("cost", "goal_error_mm", "joint_rms_to_demo_mean_deg"):
             np.testing.assert_array_equal(metrics["methods"][name][k], ref["methods"][name][k], err_msg=f"{name}.{k}")
 
     # and the summary of that multirun lists the failed job with its error
-    assert collect.main([str(sweep_dir), "--against", "optimizer.c", "--out", str(tmp_path / "summary")]) == 0
-    md = (tmp_path / "summary" / "summary.md").read_text()
+    assert collect.main([str(sweep_dir), "--against", "optimizer.c", "--out", str(d / "summary")]) == 0
+    md = (d / "summary" / "summary.md").read_text()
     assert "Failed jobs (1)" in md and "method.c" in md
-    rows = (tmp_path / "summary" / "summary.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 and rows[0].startswith("job,optimizer.c,goal,method")
+    rows = (d / "summary" / "summary.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 and rows[0].startswith("job,optimizer.c,goal,method")

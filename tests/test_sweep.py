@@ -173,8 +173,8 @@ def test_bad_sweep_values_name_the_setting_before_anything_is_built(planar_cfg, 
     assert err.value.field == field
 
 
-_CACHE = tempfile.mkdtemp(prefix="jaxhybrid_sweep_cache_")  # this module's children only (not ~/.cache, which
-# other processes share without a lock); they run one at a time
+# the run's shared compilation cache (conftest.py: locked, so every process may use it), not ~/.cache
+_CACHE = os.environ.get("JAXHYBRID_TEST_CACHE") or tempfile.mkdtemp(prefix="jaxhybrid_sweep_cache_")
 
 
 def _jaxhybrid(args, cwd):

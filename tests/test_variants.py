@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxhybrid.methods import variants
+from jaxhybrid.methods import hybrid, variants
 from jaxhybrid.demos.demonstrations import make_demonstrations
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.methods.registry import MethodSettings, get_method, registered_methods
@@ -24,7 +24,8 @@ def policy():
     robot = coman()
     teacher = teacher_family(robot, "posture", num_steps=50)
     t, x, q, _ = teacher.demonstrations([0.25, -0.2, 0.15], 4, seed=0)
-    return HybridPolicy.fit(make_demonstrations(list(t), list(x), list(q)), robot,
+    # a fixed number of states: the automatic choice (test_model_selection's) adds its compiles to the fit
+    return HybridPolicy.fit(make_demonstrations(list(t), list(x), list(q)), robot, num_components=4,
                             settings=MethodSettings(num_updates=5, num_rollouts=8))
 
 
@@ -48,10 +49,40 @@ def test_registered_and_bad_settings_object():
 
 def test_theta_zero_without_guard_is_joint_prior(policy):
     variants.register_variant("_t_plain", variants.ResidualSettings(residual=False, limit_gain=0.0))
-    a = policy.adapt(GOAL, method="_t_plain")
+    a = policy.adapt(GOAL, method="_t_plain", settings=dataclasses.replace(policy.settings, branches=False))
     b = policy.adapt(GOAL, method="joint_prior")
     np.testing.assert_allclose(a.q, b.q, atol=1e-5)
     assert float(a.goal_error) < 1e-3
+
+
+def test_branch_aware_start_keeps_the_most_likely_candidate(policy):
+    """With branches (the default) theta = 0 tracks the kept candidate's reference: the joint pDMP's mean
+    rollout towards that candidate's goal-reaching posture. Against every candidate run on its own: the
+    kept one is the lowest score among those that reach the goal, and its pass is the result."""
+    from jaxhybrid.methods import fusion
+    from jaxhybrid.methods.registry import tracking_nullspace
+
+    res = policy.adapt(GOAL, method="_t_plain")
+    ctx, model, prob = policy.context(), policy.model, policy.problem(GOAL)
+    goals, nll, valid = jax.jit(lambda p: fusion.branch_goals(ctx.kin, model, p))(prob)
+    assert goals.shape == (1 + model.q_demos.shape[0], 10)
+
+    @jax.jit
+    def candidate(g):  # joint_prior's tracking, of the reference towards g, executed at theta = 0
+        q_ref = hybrid._towards(model.joint_affine, prob.q_start, g, ctx.config.exact_endpoint)
+        ns = tracking_nullspace(ctx, model, prob)
+        ns = dataclasses.replace(ns, q_ref=q_ref, phase=jnp.linspace(0.0, 1.0, q_ref.shape[0]))
+        ik = hybrid.task_ik_pass(ctx.kin, model, prob, jnp.zeros((ns.num_params,)), ns, ctx.params, ctx.config,
+                                 store_trajectory=True, executed=True)
+        return ik.q, ik.final_error
+
+    runs = [candidate(g) for g in goals]
+    ok = [float(err) <= policy.config.goal_tolerance for _, err in runs]
+    assert any(ok)
+    scores = [float(n) if r else np.inf for n, r in zip(nll, ok)]
+    best = int(np.argmin(scores))
+    np.testing.assert_allclose(res.q, runs[best][0], atol=1e-5)
+    assert float(res.goal_error) < 1e-3 and int(res.num_beyond_limits) == 0
 
 
 def test_search_reaches_goal_and_never_ends_above_joint_prior_cost(policy):

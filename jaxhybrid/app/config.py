@@ -143,6 +143,7 @@ class CmaesConfig:
 class PriorConfig:
     kind: str = "pdmp"  # joint_prior reference: pdmp | demos
     gain: float = 1.0
+    branches: bool = True  # fusion and hybrid_residual try each demonstration's elbow branch (false: the mean's only)
 
 
 @dataclass

@@ -48,7 +48,7 @@ import numpy as np
 
 from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError, JaxHybridWarning
-from jaxhybrid.kinematics.ik import ZERO_ROW_TOL, _violation as _joint_violation
+from jaxhybrid.kinematics.ik import LIMIT_PASSES, ZERO_ROW_TOL, _violation as _joint_violation
 from jaxhybrid.kinematics.pose import PoseKinematics, fk_pose_jacobian, pose_frames, pose_jacobian_from_frames
 from jaxhybrid.primitives.quaternion import check_quaternion, matrix_entries_to_quat, quat_log_entries, quat_multiply_entries
 
@@ -102,15 +102,18 @@ class PoseIKConfig:
     Attributes:
         num_power_iter: inverse-iteration steps per IK step for :math:`\\sigma_{min}` (>= 1).
         feedback: closed-loop residuals (default) or eq. 6's open-loop increments.
+        enforce_limits: keep every joint within the chain's limits (:func:`limited_pose_step`).
     """
 
     num_power_iter: int = 1
     feedback: bool = True
+    enforce_limits: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "num_power_iter", integer("num_power_iter", self.num_power_iter, minimum=1))
-        if not isinstance(self.feedback, bool):
-            raise InvalidInputError("feedback", f"must be a bool, got {self.feedback!r}")
+        for name in ("feedback", "enforce_limits"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidInputError(name, f"must be a bool, got {getattr(self, name)!r}")
 
 
 class PoseIKResult(NamedTuple):
@@ -255,6 +258,46 @@ def pose_dls_step(rows, r, v, dt, params: PoseIKParams, u, num_power_iter: int =
     return dq, sigma, lam2, u
 
 
+def limited_pose_step(rows, r, v, dt, params: PoseIKParams, u, q, lower, upper, num_power_iter: int = 1,
+                      passes: int = LIMIT_PASSES):
+    """:func:`pose_dls_step` with the joint limits enforced: the 6-row form of
+    :func:`jaxhybrid.kinematics.ik.limited_step` (a joint whose step would cross a limit is stopped there,
+    the weighted task residual it leaves is re-solved by the others, ``passes`` times, one
+    ``lax.fori_loop``, then a clip). With no joint at a limit it is :func:`pose_dls_step`.
+
+    Args:
+        rows, r, v, dt, params, u, num_power_iter: as in :func:`pose_dls_step`.
+        q: (D, *B) the state; ``lower``/``upper`` (D,) the limits (-inf/inf where unlimited).
+
+    Returns:
+        ``(dq, sigma, lam2, u)`` of :func:`pose_dls_step`, with ``lower <= q + dq <= upper``; sigma, the
+        damping and the new iteration vector are the unconstrained step's.
+    """
+    shape = (-1,) + (1,) * (q.ndim - 1)
+    lo = jnp.asarray(lower, q.dtype).reshape(shape) - q
+    hi = jnp.asarray(upper, q.dtype).reshape(shape) - q
+    batch = q.shape[1:]
+
+    def body(i, carry):
+        fixed, dq_fixed, dq, sigma, lam2, u_out = carry
+        over = (dq < lo) | (dq > hi)
+        dq_fixed = jnp.where(fixed, dq_fixed, jnp.where(over, jnp.clip(dq, lo, hi), 0.0))
+        fixed = fixed | over
+        free = (~fixed).astype(dq.dtype)
+        r_free = r - jnp.sum(rows * dq_fixed[None], axis=1)
+        dq_free, s, l2, u_new = pose_dls_step(rows * free[None], r_free, v * free, dt, params, u, num_power_iter)
+        first = i == 0
+        pick = lambda a, b: jnp.where(first, a, b)  # noqa: E731
+        return (fixed, dq_fixed, jnp.where(fixed, dq_fixed, dq_free), pick(s, sigma), pick(l2, lam2),
+                [pick(a, b) for a, b in zip(u_new, u_out)])
+
+    zero = jnp.zeros(q.shape, q.dtype)
+    init = (jnp.zeros(q.shape, bool), zero, zero, jnp.zeros(batch, q.dtype), jnp.zeros(batch, q.dtype),
+            [jnp.broadcast_to(x, batch).astype(q.dtype) for x in u])
+    _, _, dq, sigma, lam2, u = jax.lax.fori_loop(0, 1 + passes, body, init)
+    return jnp.clip(dq, lo, hi), sigma, lam2, u
+
+
 # ---------------------------------------------------------------- the pass
 
 
@@ -315,7 +358,11 @@ def _pass_core(pkin, q0, path_t, quats_t, phase, velocity_fn, dt, params, config
         rows = jac * row_weight.reshape((6,) + (1,) * (nb + 1))
         r = jnp.stack(r_pos + [jnp.broadcast_to(x * weight, batch_shape) for x in r_rot])
         v = velocity_fn(s, q)
-        dq, sigma, lam2, u = pose_dls_step(rows, r, v, dt, params, u, config.num_power_iter)
+        if config.enforce_limits:
+            dq, sigma, lam2, u = limited_pose_step(rows, r, v, dt, params, u, q, pkin.chain.lower, pkin.chain.upper,
+                                                   config.num_power_iter)
+        else:
+            dq, sigma, lam2, u = pose_dls_step(rows, r, v, dt, params, u, config.num_power_iter)
         q_new = q + dq
         carry = (q_new, pose_frames(pkin, q_new), u, jnp.minimum(min_sigma, sigma), jnp.maximum(max_err2, err2),
                  jnp.maximum(max_sin2, sin2), jnp.maximum(max_viol, _violation(pkin, q_new)),

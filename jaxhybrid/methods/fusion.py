@@ -158,38 +158,63 @@ def candidates(model: hybrid.HybridModel):
     return starts, finals, valid
 
 
+def branch_goals(kin, model: hybrid.HybridModel, problem: hybrid.HybridProblem, branches: bool = True):
+    """The candidate joint goals of one problem and their scores before execution.
+
+    Returns ``(goals (B, D), nll (B,), valid (B,))``: every candidate's goal-reaching posture nearest its
+    demonstrated final posture (:func:`fused_goal`), the kernel-density score of the module docstring
+    (the start's and the goal's Mahalanobis distances to that demonstration), and whether the candidate is
+    a real demonstration. ``branches=False``: only the mean candidate.
+    """
+    dtype = model.q_start.dtype
+    sigma_g = floored(model.q_demo_cov[-1:], absolute=Q_FLOOR_ABS)[0]
+    sigma_0 = floored(model.q_demo_cov[:1], absolute=Q_FLOOR_ABS)[0]
+    starts, finals, valid = candidates(model)
+    if not branches:
+        starts, finals, valid = starts[:1], finals[:1], valid[:1]
+
+    def one(start, final):
+        g = fused_goal(kin, final, sigma_g, problem.goal, model.lower, model.upper)
+        return g, mahalanobis(problem.q_start - start, sigma_0) + mahalanobis(g - final, sigma_g)
+
+    goals, nll = jax.vmap(one)(starts.astype(dtype), finals.astype(dtype))
+    return goals, nll, valid
+
+
+def pick_branch(nll, miss, valid, tolerance):
+    """``(scores (B,), best ())``: a candidate whose executed trajectory reaches the goal (``miss`` <=
+    ``tolerance``) beats one that does not; among equals the most likely (lowest ``nll``) wins."""
+    dtype = nll.dtype
+    big = jnp.asarray(jnp.finfo(dtype).max / 4, dtype)
+    score = jnp.where(valid, jnp.where(miss <= tolerance, nll, big / 2 + miss), big)
+    return score, jnp.argmin(score)
+
+
+def _check_spread(problem, model):
+    if hybrid.is_pose(problem):
+        raise InvalidInputError("method", "fusion fuses hand positions only; for a full-pose task use joint_prior or "
+                                          "hybrid_residual")
+    if model.q_cond_cov is None:
+        raise InvalidInputError("model", "has no demonstration spread (a model fitted by an older version: fit it again)")
+
+
 def fuse(kin, model: hybrid.HybridModel, problem: hybrid.HybridProblem, config: hybrid.HybridConfig,
          branches: bool = True):
     """The fused trajectory of one problem: every candidate joint goal executed, the most likely kept.
 
     Returns ``(q (N, D), goal (D,), scores (B,), best ())``.
     """
-    if hybrid.is_pose(problem):
-        raise InvalidInputError("method", "fusion fuses hand positions only; for a full-pose task use joint_prior or "
-                                          "hybrid_residual")
-    if model.q_cond_cov is None:
-        raise InvalidInputError("model", "has no demonstration spread (a model fitted by an older version: fit it again)")
-    dtype = model.q_start.dtype
+    _check_spread(problem, model)
     sigma_q = floored(model.q_cond_cov, absolute=Q_FLOOR_ABS)
     sigma_x = floored(model.x_cond_cov, absolute=X_FLOOR_ABS)
-    sigma_g = floored(model.q_demo_cov[-1:], absolute=Q_FLOOR_ABS)[0]
-    sigma_0 = floored(model.q_demo_cov[:1], absolute=Q_FLOOR_ABS)[0]
-    starts, finals, valid = candidates(model)
-    if not branches:
-        starts, finals, valid = starts[:1], finals[:1], valid[:1]
     pk = _position_kin(kin)
+    goals, nll, valid = branch_goals(kin, model, problem, branches)
 
-    def one(start, final):
-        g = fused_goal(kin, final, sigma_g, problem.goal, model.lower, model.upper)
+    def one(g):
         mu_q = hybrid._towards(model.joint_affine, problem.q_start, g, config.exact_endpoint)
         q = fusion_pass(kin, mu_q, sigma_q, problem.path, sigma_x, problem.q_start, model.lower, model.upper)
-        miss = jnp.linalg.norm(pk.fk(q[-1]) - problem.goal)
-        return q, g, mahalanobis(problem.q_start - start, sigma_0) + mahalanobis(g - final, sigma_g), miss
+        return q, jnp.linalg.norm(pk.fk(q[-1]) - problem.goal)
 
-    qs, gs, nll, miss = jax.vmap(one)(starts.astype(dtype), finals.astype(dtype))
-    ok = miss <= config.goal_tolerance
-    # a candidate that reaches the goal beats one that does not; among equals the most likely wins
-    big = jnp.asarray(jnp.finfo(dtype).max / 4, dtype)
-    score = jnp.where(valid, jnp.where(ok, nll, big / 2 + miss), big)
-    best = jnp.argmin(score)
-    return qs[best], gs[best], score, best
+    qs, miss = jax.vmap(one)(goals)
+    score, best = pick_branch(nll, miss, valid, config.goal_tolerance)
+    return qs[best], goals[best], score, best

@@ -78,7 +78,8 @@ class HybridConfig:
         selection: the candidates and rule of ``num_components="auto"``.
         enforce_limits: methods that execute the IK pass (theta0, joint_prior, hybrid_residual) keep every
             joint within its limits (clamp and re-solve, :func:`jaxhybrid.kinematics.ik.limited_step`;
-            position tasks); ``False`` executes eq. 6 as published and only reports the violations.
+            :func:`jaxhybrid.kinematics.pose_ik.limited_pose_step` for full-pose tasks); ``False`` executes
+            eq. 6 as published and only reports the violations.
         em: EM settings.
         ik_feedback: closed-loop IK pass (``xi_n - fk(q_{n-1})``); identical to eq. 6 when tracking is
             exact, and what makes the executed goal error sub-millimetre.
@@ -658,7 +659,8 @@ def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspa
     """The IK pass along the problem's path (eq. 6): the 3-row pass, or the 6-D pass of a full-pose task.
 
     ``executed``: the pass is the motion a method executes (theta0, joint_prior, hybrid_residual), so
-    ``config.enforce_limits`` applies to it (position tasks; :func:`jaxhybrid.kinematics.ik.limited_step`).
+    ``config.enforce_limits`` applies to it (:func:`jaxhybrid.kinematics.ik.limited_step`, and
+    :func:`jaxhybrid.kinematics.pose_ik.limited_pose_step` for a full-pose task).
     The search's passes, which only give the joint goal g_q*(theta) of the joint DMP, are eq. 6 as published.
 
     Returns an :class:`~jaxhybrid.kinematics.ik.IKResult` or a :class:`~jaxhybrid.kinematics.pose_ik.PoseIKResult` (both have
@@ -672,7 +674,8 @@ def task_ik_pass(kin, model: HybridModel, problem: HybridProblem, theta, nullspa
     from jaxhybrid.kinematics.pose_ik import PoseIKConfig, pose_ik_pass
 
     return pose_ik_pass(kin, problem.q_start, problem.path, problem.quat, theta, nullspace, inputs, dt,
-                        pose_ik_params(params), PoseIKConfig(feedback=config.ik_feedback),
+                        pose_ik_params(params), PoseIKConfig(feedback=config.ik_feedback,
+                                                             enforce_limits=executed and config.enforce_limits),
                         store_trajectory=store_trajectory)
 
 

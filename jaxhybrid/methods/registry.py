@@ -55,7 +55,8 @@ class MethodSettings:
         prior_gain: its tracking gain k (1/s), >= 0.
         learning_rate: Adam step of ``gradient``.
         cmaes_sigma0: initial step size of ``cmaes`` (default sqrt(1e-4)).
-        branches: ``fusion`` tries every demonstrated final posture's branch (``False``: only their mean).
+        branches: ``fusion`` and ``hybrid_residual`` try every demonstrated final posture's branch and keep
+            the most likely one (``False``: only their mean; ``hybrid_residual`` then starts from ``joint_prior``).
     """
 
     num_updates: int = 250

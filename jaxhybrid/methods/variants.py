@@ -8,7 +8,7 @@
   the joint pDMP's mean rollout (:mod:`jaxhybrid.methods.tracking`), a residual ``R`` = normalised radial
   basis functions over *normalised time* (``num_basis`` per joint, so the residual acts evenly over
   the movement, unlike the DMP phase which crowds the end), and the limit guard ``L``. With
-  ``theta = 0`` and ``limit_gain = 0`` the IK pass is exactly ``joint_prior``'s.
+  ``theta = 0``, ``limit_gain = 0`` and ``branches`` off the IK pass is exactly ``joint_prior``'s.
 * **Executed-pass cost.** The IK pass at theta is executed (the hand then reaches the goal with the
   closed-loop IK's accuracy), and it is what the cost scores:
   ``J = J_e / J_e(0) + w_l J_l / J_l(0) + w_s J_s / J_s(0)``. ``J_e`` compares the executed pass
@@ -28,8 +28,14 @@
   null-space velocity ``limit_gain * (margin - distance to the limit)`` inside a ``margin`` of
   a limit, pointing away from it -- keeps the IK pass out of them in the first place.
 * **Elitism.** The returned theta is the best *mean* met over the updates (``theta = 0`` is the
-  first one), so the variant's cost never exceeds ``joint_prior``'s (``elitist=False``: the last
-  mean).
+  first one), so the variant's cost never exceeds that of its own ``theta = 0`` pass
+  (``elitist=False``: the last mean).
+* **Branch-aware start** (``method.branches``, default on, position tasks). The tracked reference is
+  not only ``joint_prior``'s (towards the mean demonstrated final posture): every training
+  demonstration's final posture, moved onto the goal, gives a candidate reference, each candidate's
+  ``theta = 0`` pass is executed in one vmapped call, and the most likely one that reaches the goal
+  is kept (the score of ``fusion``'s branches, :func:`jaxhybrid.methods.fusion.pick_branch`); the
+  search then runs around it. ``method.branches=false``: ``theta = 0`` is exactly ``joint_prior``.
 
 Register other settings with :func:`register_variant` (ablations do so under their own names).
 """
@@ -142,12 +148,15 @@ class LimitGuard:
         return (v + self.gain * push).astype(q.dtype)
 
 
-def residual_nullspace(ctx, model, problem, s: ResidualSettings):
-    """The variant's null-space motion (a :class:`LimitGuard` around reference tracking + residual)."""
+def residual_nullspace(ctx, model, problem, s: ResidualSettings, q_ref=None):
+    """The variant's null-space motion (a :class:`LimitGuard` around reference tracking + residual);
+    ``q_ref`` (N, D): the tracked reference (default: ``joint_prior``'s)."""
     dtype = model.q_start.dtype
     num = model.joint.phase.shape[0]
     inner = RBFVelocity(int(model.q_start.shape[-1]), s.num_basis)
-    track = ReferenceTracking(q_ref=joint_reference(model, problem, ctx.settings.prior, ctx.config),
+    if q_ref is None:
+        q_ref = joint_reference(model, problem, ctx.settings.prior, ctx.config)
+    track = ReferenceTracking(q_ref=q_ref,
                               phase=jnp.linspace(0.0, 1.0, num, dtype=dtype),
                               gain=jnp.asarray(ctx.number("prior_gain"), dtype), dt=model.joint.params.dt, inner=inner)
     if s.limit_gain == 0:
@@ -182,15 +191,50 @@ def _executed_pass(ctx, model, problem, ns, theta, s: ResidualSettings, q_prior)
     return _Pass(q, ik.final_error, ik.min_sigma, jnp.stack([j_e, j_l, j_s]), beyond)
 
 
+def uses_branches(ctx, model, problem) -> bool:
+    """Whether ``hybrid_residual`` starts from the most likely branch (static): ``method.branches`` on, the
+    pDMP reference, a position task and a model with the demonstrations' spread."""
+    return bool(ctx.settings.branches) and ctx.settings.prior == "pdmp" and not hybrid.is_pose(problem) \
+        and model.q_cond_cov is not None
+
+
+def _branch_start(ctx, model, problem, s: ResidualSettings):
+    """The branch-aware start: every candidate joint goal of :func:`jaxhybrid.methods.fusion.branch_goals`
+    (the mean and each training demonstration's final posture moved onto the goal), the joint pDMP's mean
+    rollout towards each one tracked by the executed IK pass at theta = 0 -- all in one vmapped call --
+    and the most likely candidate that reaches the goal kept (:func:`jaxhybrid.methods.fusion.pick_branch`).
+
+    Returns ``(q_prior (N, D), nullspace, pass at theta = 0)`` of the kept candidate.
+    """
+    from jaxhybrid.methods import fusion as _fusion
+
+    goals, nll, valid = _fusion.branch_goals(ctx.kin, model, problem)
+    refs = jax.vmap(lambda g: hybrid._towards(model.joint_affine, problem.q_start, g, ctx.config.exact_endpoint))(goals)
+
+    def at_zero(q_ref):
+        ns = residual_nullspace(ctx, model, problem, s, q_ref=q_ref)
+        return _executed_pass(ctx, model, problem, ns, jnp.zeros((ns.num_params,), q_ref.dtype), s, q_ref)
+
+    passes = jax.vmap(at_zero)(refs)
+    _, best = _fusion.pick_branch(nll, passes.final_error, valid, ctx.config.goal_tolerance)
+    q_ref = refs[best]
+    return q_ref, residual_nullspace(ctx, model, problem, s, q_ref=q_ref), jax.tree.map(lambda a: a[best], passes)
+
+
 def run_residual(ctx, model, problem, key, s: ResidualSettings) -> tuple[AdaptResult, jax.Array]:
     """One ``hybrid_residual`` run: the :class:`AdaptResult` and the ESS of the weights per update."""
     dtype = model.q_start.dtype
-    ns = residual_nullspace(ctx, model, problem, s)
-    q_prior = joint_reference(model, problem, "pdmp", ctx.config)
+    if uses_branches(ctx, model, problem):
+        q_prior, ns, first = _branch_start(ctx, model, problem, s)
+    else:
+        ns = residual_nullspace(ctx, model, problem, s)
+        q_prior = joint_reference(model, problem, "pdmp", ctx.config)
+        first = None
     num_params = ns.num_params
     theta0 = jnp.zeros((num_params,), dtype)
     one = lambda th: _executed_pass(ctx, model, problem, ns, th, s, q_prior)  # noqa: E731
-    first = one(theta0)
+    if first is None:
+        first = one(theta0)
     scale = jnp.maximum(first.parts, jnp.finfo(dtype).tiny)
     w = jnp.asarray([1.0, s.w_limits, s.w_smooth], dtype)
 
