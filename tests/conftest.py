@@ -6,17 +6,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-# The suite compiles hundreds of programs and runs each a few times: XLA:CPU's LLVM back end at its lowest
-# optimisation level compiles them ~20 % faster (the same operations, unoptimised machine code; measured on
-# tests/test_pose_ik.py: 80 -> 62 CPU-s). Set before JAX starts its back end; the command-line children the
-# tests start inherit it. A user's runs keep XLA's defaults; JAXHYBRID_TEST_XLA_FLAGS="" restores them here.
-_FLAGS = os.environ.get("JAXHYBRID_TEST_XLA_FLAGS",
-                        "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
-if _FLAGS not in os.environ.get("XLA_FLAGS", ""):  # the xdist workers inherit the controller's
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FLAGS).strip()
-
-import jax  # noqa: E402
-import pytest  # noqa: E402
+import jax
+import pytest
 
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
@@ -42,12 +33,13 @@ share_compile_cache()
 # the files that take longest go first so the two workers end together (longest-first, from a full
 # run's --durations on 2 cores). pyproject passes --no-loadscope-reorder: xdist's default reorders the
 # files by their number of tests, which put the slow one-test files (submitit, panda, mjx) last.
-_FIRST = ("test_pose_pipeline.py", "test_policy.py", "test_pose_ik.py", "test_experiment.py", "test_methods_mjx.py",
-          "test_submitit.py", "test_kinematics.py", "test_ik.py", "test_readme.py", "test_cli.py",
-          "test_gmm_weighted.py", "test_axis_cone.py", "test_resume.py", "test_panda_demos.py", "test_qdmp.py",
-          "test_hybrid.py", "test_pallas_ik.py", "test_gmm.py", "test_quaternion.py", "test_sweep.py",
-          "test_pose_six_dof.py", "test_reliability_more.py", "pdmp.py", "test_search.py", "test_dmp.py",
-          "test_evaluate.py")
+_FIRST = ("test_readme.py", "test_resume.py", "test_pallas_cost.py", "test_pose_pipeline.py", "test_model_selection.py",
+          "test_examples.py", "test_policy.py", "test_submitit.py", "test_experiment.py", "test_pose_ik.py",
+          "test_sweep.py", "test_methods_mjx.py", "test_ik.py", "test_gmm_weighted.py", "test_axis_cone.py",
+          "test_cli.py", "test_reliability_more.py", "test_panda_demos.py", "test_limits_ik.py", "test_pallas_ik.py",
+          "test_evaluate.py", "test_kinematics.py", "test_run_outputs.py", "test_fusion.py", "test_variants.py",
+          "test_pose_six_dof.py", "test_render.py", "pdmp.py", "test_search.py", "test_export_cache.py", "test_view.py",
+          "test_gmm.py", "test_qdmp.py", "test_quaternion.py", "test_hybrid.py", "test_dmp.py")
 
 
 def pytest_collection_modifyitems(items):
