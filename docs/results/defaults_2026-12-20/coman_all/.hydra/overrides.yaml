@@ -1,0 +1,7 @@
+- robot=coman
+- demos=coman_teacher
+- task=handshake
+- task.num_demos=8
+- optimizer.num_updates=80
+- evaluate.methods=[fusion,hybrid_residual,joint_prior,theta0,hybrid,joint_dmp0]
+- figures=false

@@ -1,0 +1,5 @@
+- robot=sawyer
+- demos=sawyer_pouring
+- task=sawyer_pouring
+- evaluate.methods=[fusion,hybrid_residual,joint_prior,theta0,hybrid,joint_dmp0]
+- figures=false
