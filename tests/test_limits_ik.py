@@ -149,7 +149,7 @@ def test_six_d_step_equals_the_box_constrained_damped_least_squares():
         dq0, sigma, lam2, _ = pose_ik.pose_dls_step(rows, r, v, dt, params, u)
         assert float(lam2) == 0.0
         wide = pose_ik.limited_pose_step(rows, r, v, dt, params, u, q, np.full(10, -9.0), np.full(10, 9.0))
-        np.testing.assert_array_equal(wide[0], dq0)
+        np.testing.assert_allclose(wide[0], dq0, rtol=1e-12, atol=1e-15)  # the same solve (masks of ones)
         lower, upper = np.full(10, -9.0), np.full(10, 9.0)
         for j in np.argsort(-np.abs(np.asarray(dq0)))[:2]:  # the two joints that move most stop half-way
             bound = float(q[j] + 0.5 * dq0[j])

@@ -205,12 +205,19 @@ def test_numeric_settings_are_traced_not_compiled_in(planar):
     _, demos, policy = planar
     goal = demos.cartesian[0, -1] + np.array([0.01, 0.0, 0.0])
     key = jax.random.key(0)
-    runs = [policy.adapt(goal, key, method="hybrid", settings=dataclasses.replace(SETTINGS, c=c, sigma_eps=s))
-            for c, s in ((3.0, 1e-4), (30.0, 1e-2))]
     key_settings = jh.methods.registry.program_settings(SETTINGS)
-    hybrid_programs = [fn for (method, settings, batched), fn in policy._compiled.items()
-                       if method == "hybrid" and settings == key_settings and not batched]
-    assert len(hybrid_programs) == 1 and hybrid_programs[0]._cache_size() == 1
+
+    def hybrid_programs():
+        return [fn for (method, settings, batched), fn in policy._compiled.items()
+                if method == "hybrid" and settings == key_settings and not batched]
+
+    runs = [policy.adapt(goal, key, method="hybrid", settings=dataclasses.replace(SETTINGS, c=3.0, sigma_eps=1e-4))]
+    (program,) = hybrid_programs()
+    # JAX keeps one executable cache per function: other policies of this process (other tests) add their
+    # shapes to it, so the check is that the second setting adds nothing
+    compiled_before = program._cache_size()
+    runs.append(policy.adapt(goal, key, method="hybrid", settings=dataclasses.replace(SETTINGS, c=30.0, sigma_eps=1e-2)))
+    assert len(hybrid_programs()) == 1 and program._cache_size() == compiled_before
     assert not np.allclose(runs[0].theta, runs[1].theta)
     # the same run with the context closed over (constants compiled in) gives the same numbers
     ctx = policy.context(dataclasses.replace(SETTINGS, c=30.0, sigma_eps=1e-2))
