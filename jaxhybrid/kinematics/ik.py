@@ -281,28 +281,44 @@ def limited_step(jac, r, v, dt, params: IKParams, q, lower, upper, passes: int =
         ``(dq, sigma, lam2)``: the step (D, *B) with ``lower <= q + dq <= upper``, and the unconstrained
         step's sigma_min and damping.
     """
-    nb = q.ndim - 1
-    shape = (-1,) + (1,) * nb
+    zero = jnp.zeros(q.shape[1:], q.dtype)
+
+    def solve(rows, r_free, v_free):
+        dq, sigma, lam2 = _dls_step(rows, r_free, v_free, dt, params)
+        return dq, (sigma, lam2)
+
+    dq, (sigma, lam2) = clamp_and_resolve(solve, jac, r, v, q, lower, upper, (zero, zero), passes)
+    return dq, sigma, lam2
+
+
+def clamp_and_resolve(solve, rows, r, v, q, lower, upper, aux0, passes: int = LIMIT_PASSES):
+    """The clamp-and-re-solve loop of :func:`limited_step`, for any task of joint-major ``rows``.
+
+    ``solve(rows, r, v) -> (dq, aux)`` is the unconstrained step (rows (n, D, *B), residual (n, *B),
+    null-space velocity (D, *B)); it is called with the held joints' columns and velocities zeroed and
+    the residual they leave. ``aux0`` has the structure of ``aux``; the ``aux`` of the first
+    (unconstrained) pass is returned. One ``lax.fori_loop`` of 1 + ``passes`` solves, then a clip.
+
+    Returns:
+        ``(dq, aux)`` with ``lower <= q + dq <= upper``.
+    """
+    shape = (-1,) + (1,) * (q.ndim - 1)
     lo = jnp.asarray(lower, q.dtype).reshape(shape) - q
     hi = jnp.asarray(upper, q.dtype).reshape(shape) - q
-    batch = q.shape[1:]
 
     def body(i, carry):
-        fixed, dq_fixed, dq, sigma, lam2 = carry
+        fixed, dq_fixed, dq, aux = carry
         over = (dq < lo) | (dq > hi)
         dq_fixed = jnp.where(fixed, dq_fixed, jnp.where(over, jnp.clip(dq, lo, hi), 0.0))
         fixed = fixed | over
         free = (~fixed).astype(dq.dtype)
-        r_free = r - jnp.sum(jac * dq_fixed[None], axis=1)
-        dq_free, s, l2 = _dls_step(jac * free[None], r_free, v * free, dt, params)
-        first = i == 0
-        return (fixed, dq_fixed, jnp.where(fixed, dq_fixed, dq_free), jnp.where(first, s, sigma),
-                jnp.where(first, l2, lam2))
+        dq_free, aux_new = solve(rows * free[None], r - jnp.sum(rows * dq_fixed[None], axis=1), v * free)
+        aux = jax.tree.map(lambda a, b: jnp.where(i == 0, a, b), aux_new, aux)
+        return fixed, dq_fixed, jnp.where(fixed, dq_fixed, dq_free), aux
 
     zero = jnp.zeros(q.shape, q.dtype)
-    init = (jnp.zeros(q.shape, bool), zero, zero, jnp.zeros(batch, q.dtype), jnp.zeros(batch, q.dtype))
-    _, _, dq, sigma, lam2 = jax.lax.fori_loop(0, 1 + passes, body, init)
-    return jnp.clip(dq, lo, hi), sigma, lam2
+    _, _, dq, aux = jax.lax.fori_loop(0, 1 + passes, body, (jnp.zeros(q.shape, bool), zero, zero, aux0))
+    return jnp.clip(dq, lo, hi), aux
 
 
 def _lsum(terms):

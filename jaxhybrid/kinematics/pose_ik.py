@@ -48,7 +48,7 @@ import numpy as np
 
 from jaxhybrid._validate import as_finite_array, integer, positive, scalar
 from jaxhybrid.errors import InvalidInputError, JaxHybridWarning
-from jaxhybrid.kinematics.ik import LIMIT_PASSES, ZERO_ROW_TOL, _violation as _joint_violation
+from jaxhybrid.kinematics.ik import LIMIT_PASSES, ZERO_ROW_TOL, _violation as _joint_violation, clamp_and_resolve
 from jaxhybrid.kinematics.pose import PoseKinematics, fk_pose_jacobian, pose_frames, pose_jacobian_from_frames
 from jaxhybrid.primitives.quaternion import check_quaternion, matrix_entries_to_quat, quat_log_entries, quat_multiply_entries
 
@@ -273,29 +273,16 @@ def limited_pose_step(rows, r, v, dt, params: PoseIKParams, u, q, lower, upper, 
         ``(dq, sigma, lam2, u)`` of :func:`pose_dls_step`, with ``lower <= q + dq <= upper``; sigma, the
         damping and the new iteration vector are the unconstrained step's.
     """
-    shape = (-1,) + (1,) * (q.ndim - 1)
-    lo = jnp.asarray(lower, q.dtype).reshape(shape) - q
-    hi = jnp.asarray(upper, q.dtype).reshape(shape) - q
     batch = q.shape[1:]
+    zero = jnp.zeros(batch, q.dtype)
 
-    def body(i, carry):
-        fixed, dq_fixed, dq, sigma, lam2, u_out = carry
-        over = (dq < lo) | (dq > hi)
-        dq_fixed = jnp.where(fixed, dq_fixed, jnp.where(over, jnp.clip(dq, lo, hi), 0.0))
-        fixed = fixed | over
-        free = (~fixed).astype(dq.dtype)
-        r_free = r - jnp.sum(rows * dq_fixed[None], axis=1)
-        dq_free, s, l2, u_new = pose_dls_step(rows * free[None], r_free, v * free, dt, params, u, num_power_iter)
-        first = i == 0
-        pick = lambda a, b: jnp.where(first, a, b)  # noqa: E731
-        return (fixed, dq_fixed, jnp.where(fixed, dq_fixed, dq_free), pick(s, sigma), pick(l2, lam2),
-                [pick(a, b) for a, b in zip(u_new, u_out)])
+    def solve(rows_free, r_free, v_free):
+        dq, sigma, lam2, u_new = pose_dls_step(rows_free, r_free, v_free, dt, params, u, num_power_iter)
+        return dq, (sigma, lam2, u_new)
 
-    zero = jnp.zeros(q.shape, q.dtype)
-    init = (jnp.zeros(q.shape, bool), zero, zero, jnp.zeros(batch, q.dtype), jnp.zeros(batch, q.dtype),
-            [jnp.broadcast_to(x, batch).astype(q.dtype) for x in u])
-    _, _, dq, sigma, lam2, u = jax.lax.fori_loop(0, 1 + passes, body, init)
-    return jnp.clip(dq, lo, hi), sigma, lam2, u
+    aux0 = (zero, zero, [jnp.broadcast_to(x, batch).astype(q.dtype) for x in u])
+    dq, (sigma, lam2, u) = clamp_and_resolve(solve, rows, r, v, q, lower, upper, aux0, passes)
+    return dq, sigma, lam2, u
 
 
 # ---------------------------------------------------------------- the pass

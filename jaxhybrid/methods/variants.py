@@ -50,6 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxhybrid.methods import costs as _costs
+from jaxhybrid.methods import fusion as _fusion
 from jaxhybrid.methods import hybrid
 from jaxhybrid.errors import InvalidInputError
 from jaxhybrid.methods.registry import AdaptResult, joint_reference, register_method
@@ -206,8 +207,6 @@ def _branch_start(ctx, model, problem, s: ResidualSettings):
 
     Returns ``(q_prior (N, D), nullspace, pass at theta = 0)`` of the kept candidate.
     """
-    from jaxhybrid.methods import fusion as _fusion
-
     goals, nll, valid = _fusion.branch_goals(ctx.kin, model, problem)
     refs = jax.vmap(lambda g: hybrid._towards(model.joint_affine, problem.q_start, g, ctx.config.exact_endpoint))(goals)
 
@@ -225,16 +224,14 @@ def run_residual(ctx, model, problem, key, s: ResidualSettings) -> tuple[AdaptRe
     """One ``hybrid_residual`` run: the :class:`AdaptResult` and the ESS of the weights per update."""
     dtype = model.q_start.dtype
     if uses_branches(ctx, model, problem):
-        q_prior, ns, first = _branch_start(ctx, model, problem, s)
+        q_prior, ns, first = _branch_start(ctx, model, problem, s)  # its theta = 0 pass is already run
     else:
         ns = residual_nullspace(ctx, model, problem, s)
         q_prior = joint_reference(model, problem, "pdmp", ctx.config)
-        first = None
+        first = _executed_pass(ctx, model, problem, ns, jnp.zeros((ns.num_params,), dtype), s, q_prior)
     num_params = ns.num_params
     theta0 = jnp.zeros((num_params,), dtype)
     one = lambda th: _executed_pass(ctx, model, problem, ns, th, s, q_prior)  # noqa: E731
-    if first is None:
-        first = one(theta0)
     scale = jnp.maximum(first.parts, jnp.finfo(dtype).tiny)
     w = jnp.asarray([1.0, s.w_limits, s.w_smooth], dtype)
 
